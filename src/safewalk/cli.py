@@ -1,0 +1,298 @@
+"""The ``safewalk`` command.
+
+Subcommands::
+
+    safewalk run SCENARIO [--method M] [--out DIR] [--seed N] [--set KEY=VALUE ...] [--video]
+                 [--quiet]
+    safewalk scenario list
+    safewalk scenario show SCENARIO [--set KEY=VALUE ...]
+    safewalk bench [SCENARIO] [--seconds S] [--set KEY=VALUE ...]
+
+Exit codes: 0 the command completed (for ``run``: the episode ran to an end, whatever its status —
+reached, fell, timeout and diverged are results, not errors); 1 the simulation could not start
+(model not found, simulator unavailable); 2 a usage or input error (bad argument, invalid
+scenario). Every error is one line ``safewalk: error: ...`` on stderr, never a traceback; bugs
+inside the simulation stack are not caught here, so they keep their traceback.
+
+The simulation modules are imported lazily inside the commands, so ``scenario`` works without
+MuJoCo. Later subcommands (``compare``, ``sweep``, ``estimate``, ``view``) register themselves in
+``_COMMANDS`` the same way as the ones here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from types import ModuleType
+from typing import Any, NoReturn
+
+from safewalk import __version__
+from safewalk.scenario import (
+    Scenario,
+    ScenarioError,
+    builtin_names,
+    load_scenario,
+    scenario_to_toml,
+)
+
+__all__ = ["METHODS", "main"]
+
+METHODS = ("baseline", "cbf", "cbf-dob")
+"""Control methods of the paper: H-LIP + WBC only; + estimation and hierarchical CBF; + DOB."""
+
+DEFAULT_METHOD = "baseline"
+DEFAULT_BENCH_SCENARIO = "flat"
+DEFAULT_BENCH_SECONDS = 5.0
+
+
+class _UsageError(Exception):
+    """A bad command line (exit code 2)."""
+
+
+class _StartError(Exception):
+    """The simulation could not start (exit code 1)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are raised, so ``main`` prints them as one line and returns."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def _add_scenario_arguments(parser: argparse.ArgumentParser, *, optional: bool = False) -> None:
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        nargs="?" if optional else None,
+        default=DEFAULT_BENCH_SCENARIO if optional else None,
+        help="built-in scenario name (see 'safewalk scenario list') or path to a .toml file"
+        + (f" (default: {DEFAULT_BENCH_SCENARIO})" if optional else ""),
+    )
+    parser.add_argument(
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="override a scenario value (repeatable), VALUE in TOML: goal=[2.0,1.5], "
+        "obstacles.heavy.mass_kg=20, controller.hlip.t_ssp=0.35",
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Lazy access to the simulation stack
+# --------------------------------------------------------------------------------------------
+
+
+def _runner() -> ModuleType:
+    """Import ``safewalk.runner`` (and with it MuJoCo) only when a command needs it."""
+    try:
+        # import_module, not "from safewalk import runner": it honours a module placed in
+        # sys.modules (tests inject a fake runner this way).
+        return importlib.import_module("safewalk.runner")
+    except ImportError as err:
+        raise _StartError(f"the simulation stack is not available: {err}") from err
+
+
+def _start_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions meaning "the run could not start": the robot model could not be found."""
+    try:
+        model = importlib.import_module("safewalk.robot.model")
+    except ImportError:
+        return ()
+    error = getattr(model, "ModelNotFoundError", None)
+    return (error,) if isinstance(error, type) and issubclass(error, BaseException) else ()
+
+
+def _call_stack(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """Call into the simulation stack, turning a missing robot model into a _StartError."""
+    errors = _start_errors()
+    try:
+        return function(*args, **kwargs)
+    except errors as err:  # an empty tuple catches nothing
+        raise _StartError(str(err)) from err
+
+
+# --------------------------------------------------------------------------------------------
+# Commands
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt(value: object, fmt: str, unit: str = "") -> str:
+    """Format a summary number, ``n/a`` for missing/None/non-finite values."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return "n/a"
+    return f"{value:{fmt}}{unit}"
+
+
+def _print_summary(summary: Mapping[str, Any], out_dir: Path) -> None:
+    print(f"status: {summary.get('status', 'n/a')}")
+    print(f"goal error: {_fmt(summary.get('goal_error_m'), '.3f', ' m')}")
+    print(f"time to goal: {_fmt(summary.get('time_to_goal_s'), '.2f', ' s')}")
+    saturation = summary.get("saturation_fraction")
+    scaled = saturation * 100.0 if isinstance(saturation, (int, float)) else None
+    print(f"saturation: {_fmt(scaled, '.2f', ' % of ticks')}")
+    print(f"real-time factor: {_fmt(summary.get('real_time_factor'), '.2f', 'x')}")
+    print(f"results: {out_dir}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    out_dir = (
+        Path(args.out)
+        if args.out is not None
+        else Path("results") / f"{scenario.name}-{args.method}-{args.seed}"
+    )
+    if out_dir.exists() and not out_dir.is_dir():
+        raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    runner = _runner()
+    summary = _call_stack(
+        runner.run_episode,
+        scenario,
+        method=args.method,
+        seed=args.seed,
+        out_dir=out_dir,
+        video=args.video,
+        progress=not args.quiet,
+    )
+    _print_summary(summary, out_dir)
+    return 0
+
+
+def _cmd_scenario_list(args: argparse.Namespace) -> int:
+    for name in builtin_names():
+        print(name)
+    return 0
+
+
+def _cmd_scenario_show(args: argparse.Namespace) -> int:
+    print(scenario_to_toml(load_scenario(args.scenario, args.set)), end="")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    scenario: Scenario = load_scenario(args.scenario, args.set)
+    runner = _runner()
+    result = _call_stack(runner.bench, scenario, seconds=args.seconds)
+    first = [key for key in ("rtf_stack", "rtf_raw", "ratio") if key in result]
+    for key in first + [key for key in result if key not in first]:
+        value = result[key]
+        text = f"{value:.4g}" if isinstance(value, float) else str(value)
+        print(f"{key}: {text}")
+    return 0
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("run", help="run one closed-loop episode and write its results")
+    _add_scenario_arguments(parser)
+    parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                        help=f"control method (default: {DEFAULT_METHOD})")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory (default: results/<scenario>-<method>-<seed>)")
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
+                        help="random seed for perception noise (default: 0)")
+    parser.add_argument("--video", action="store_true", help="also render DIR/video.mp4")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=_cmd_run)
+
+
+def _add_scenario(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("scenario", help="list built-in scenarios or show one resolved")
+    actions = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
+    listing = actions.add_parser("list", help="list the built-in scenario names")
+    listing.set_defaults(handler=_cmd_scenario_list)
+    show = actions.add_parser("show", help="print a scenario as TOML with every default filled in")
+    _add_scenario_arguments(show)
+    show.set_defaults(handler=_cmd_scenario_show)
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "bench", help="real-time factor of the whole stack against the raw mj_step rate"
+    )
+    _add_scenario_arguments(parser, optional=True)
+    parser.add_argument("--seconds", type=_positive_seconds, default=DEFAULT_BENCH_SECONDS,
+                        help=f"simulated seconds to time (default: {DEFAULT_BENCH_SECONDS:g})")
+    parser.set_defaults(handler=_cmd_bench)
+
+
+_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_run,
+    _add_scenario,
+    _add_bench,
+)
+"""Subcommand registrars, in help order (compare, sweep, estimate, view go here)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``safewalk`` argument parser (errors raise instead of exiting)."""
+    parser = _Parser(
+        prog="safewalk",
+        description="Safety-critical Cassie walking in MuJoCo (H-LIP, whole-body control, "
+        "hierarchical CBF safety).",
+    )
+    parser.add_argument("--version", action="version", version=f"safewalk {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for register in _COMMANDS:
+        register(sub)
+    return parser
+
+
+def _one_line(message: str) -> str:
+    return "; ".join(line.strip() for line in message.splitlines() if line.strip())
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"safewalk: error: {_one_line(message)}", file=sys.stderr)
+    return code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``safewalk`` command.
+
+    Args:
+        argv: Arguments without the program name; ``sys.argv[1:]`` when None.
+
+    Returns:
+        Exit code: 0 done, 1 the simulation could not start, 2 usage or input error,
+        130 interrupted.
+    """
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.handler(args))
+    except SystemExit as exit_:  # --help and --version
+        return exit_.code if isinstance(exit_.code, int) else 0
+    except (_UsageError, ScenarioError) as err:
+        return _fail(str(err), 2)
+    except _StartError as err:
+        return _fail(f"cannot start the simulation: {err}", 1)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,174 @@
+"""Controller parameters: the one place that owns every gain, rate and limit.
+
+Each dataclass is one table of the scenario's ``[controller]`` section; the field names are the
+TOML keys (``controller.hlip.t_ssp``). Defaults are the shipped configuration. The scenario loader
+validates a user's table against these dataclasses generically (unknown keys, types, ranges in
+``__post_init__``), so adding a field here is all it takes to expose a new parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+def _check_positive(owner: str, **values: float) -> None:
+    for key, value in values.items():
+        if not value > 0.0:
+            raise ValueError(f"controller.{owner}.{key} must be > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class HlipConfig:
+    """H-LIP step-to-step model and stepping law.
+
+    Attributes:
+        z0: Nominal COM height above the stance foot [m].
+        t_ssp: Single-support duration [s].
+        t_dsp: Double-support duration of the H-LIP model [s] (0 = plain LIP).
+        step_width: Nominal lateral distance between the feet on the P2 orbit [m].
+        lqr_q: Diagonal of the LQR state weight for (p, v).
+        lqr_r: LQR input weight.
+        step_x_max: Bound on the sagittal step length |u_x| [m].
+        step_y_min: Smallest outward lateral step (leg-collision clamp) [m].
+        step_y_max: Largest outward lateral step [m].
+        velocity_integral_gain: Per-step integral gain on the sagittal velocity error, added
+            to the orbit velocity (DESIGN.md 4d) [-].
+        lateral_velocity_integral_gain: The same on the lateral velocity, averaged over two
+            steps (one P2 period) [-].
+        velocity_integral_max: Clamp on that integral term [m/s].
+    """
+
+    z0: float = 0.80
+    t_ssp: float = 0.35
+    t_dsp: float = 0.0
+    step_width: float = 0.27
+    lqr_q: tuple[float, float] = (1.0, 0.5)
+    lqr_r: float = 4.0
+    step_x_max: float = 0.6
+    step_y_min: float = 0.10
+    step_y_max: float = 0.60
+    velocity_integral_gain: float = 0.25
+    lateral_velocity_integral_gain: float = 0.0
+    velocity_integral_max: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check_positive("hlip", z0=self.z0, t_ssp=self.t_ssp, step_width=self.step_width,
+                        lqr_r=self.lqr_r, step_x_max=self.step_x_max)
+        if self.t_dsp < 0.0:
+            raise ValueError(f"controller.hlip.t_dsp must be >= 0, got {self.t_dsp!r}")
+        if not 0.0 <= self.step_y_min < self.step_y_max:
+            raise ValueError("controller.hlip.step_y_min must satisfy 0 <= step_y_min < step_y_max")
+
+
+@dataclass(frozen=True)
+class SwingConfig:
+    """Swing-foot trajectory.
+
+    Attributes:
+        apex_height: Peak swing-foot clearance [m].
+        strike_depth: Target depth below the ground at the end of the step, so the foot strikes [m].
+        early_touchdown_phase: Phase after which a floor touch of the swing foot ends the step.
+    """
+
+    apex_height: float = 0.20
+    strike_depth: float = 0.01
+    early_touchdown_phase: float = 0.5
+
+
+@dataclass(frozen=True)
+class GainsConfig:
+    """Joint PD gains per leg, joint side, order [hip roll, hip yaw, hip pitch, knee, toe].
+
+    Units: kp in N·m/rad, kd in N·m·s/rad.
+    """
+
+    stance_kp: tuple[float, ...] = (800.0, 300.0, 800.0, 800.0, 0.0)
+    stance_kd: tuple[float, ...] = (25.0, 8.0, 25.0, 25.0, 0.0)
+    swing_kp: tuple[float, ...] = (1500.0, 400.0, 1500.0, 1500.0, 60.0)
+    swing_kd: tuple[float, ...] = (60.0, 10.0, 60.0, 60.0, 3.0)
+    double_kp: tuple[float, ...] = (400.0, 300.0, 500.0, 500.0, 300.0)
+    double_kd: tuple[float, ...] = (10.0, 8.0, 10.0, 10.0, 5.0)
+
+    def __post_init__(self) -> None:
+        for key in ("stance_kp", "stance_kd", "swing_kp", "swing_kd", "double_kp", "double_kd"):
+            values = getattr(self, key)
+            if len(values) != 5 or any(v < 0.0 for v in values):
+                raise ValueError(f"controller.gains.{key} must be 5 non-negative numbers")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Task-space feedback of the projection IK.
+
+    The IK error fed to the joint PD is e + T_d (ξ̇ᵈ − ξ̇) on the COM height and pelvis
+    orientation rows: the joint-side damping cannot see motion of the springs, so without it
+    the body bounces on the stance leg's springs.
+
+    Attributes:
+        com_height_damping_time: T_d of the COM-height row [s].
+        pelvis_damping_time: T_d of the pelvis-orientation rows [s].
+    """
+
+    com_height_damping_time: float = 0.05
+    pelvis_damping_time: float = 0.03
+
+    def __post_init__(self) -> None:
+        if self.com_height_damping_time < 0 or self.pelvis_damping_time < 0:
+            raise ValueError("controller.task damping times must be >= 0")
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """Goal navigation: spline reference and the P law v_d = k_p (p_ref - p).
+
+    Attributes:
+        kp: Position gain of the velocity command [1/s].
+        speed_max: Sagittal speed limit [m/s].
+        lateral_speed_max: Lateral speed limit [m/s].
+        ref_speed: Nominal speed of the spline reference [m/s].
+        yaw_rate_max: Limit on the heading reference rate [rad/s].
+        goal_tolerance: Distance at which the goal counts as reached [m].
+    """
+
+    kp: float = 1.0
+    speed_max: float = 0.5
+    lateral_speed_max: float = 0.2
+    ref_speed: float = 0.3
+    yaw_rate_max: float = 0.4
+    goal_tolerance: float = 0.10
+
+    def __post_init__(self) -> None:
+        _check_positive("navigation", kp=self.kp, speed_max=self.speed_max,
+                        lateral_speed_max=self.lateral_speed_max, ref_speed=self.ref_speed,
+                        yaw_rate_max=self.yaw_rate_max, goal_tolerance=self.goal_tolerance)
+
+
+@dataclass(frozen=True)
+class RatesConfig:
+    """Loop rates.
+
+    Attributes:
+        pd_hz: Joint PD rate [Hz]; equals the simulation rate 1/timestep.
+        planner_hz: IK, gravity feed-forward and stepping rate [Hz]; must divide pd_hz.
+    """
+
+    pd_hz: float = 2000.0
+    planner_hz: float = 1000.0
+
+    def __post_init__(self) -> None:
+        _check_positive("rates", pd_hz=self.pd_hz, planner_hz=self.planner_hz)
+        ratio = self.pd_hz / self.planner_hz
+        if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+            raise ValueError("controller.rates.planner_hz must divide controller.rates.pd_hz")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """All controller parameters (the scenario's ``[controller]`` table)."""
+
+    hlip: HlipConfig = field(default_factory=HlipConfig)
+    swing: SwingConfig = field(default_factory=SwingConfig)
+    gains: GainsConfig = field(default_factory=GainsConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    rates: RatesConfig = field(default_factory=RatesConfig)

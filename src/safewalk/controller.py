@@ -1,0 +1,375 @@
+"""The walking controller: H-LIP stepping + projection IK + joint PD with gravity feed-forward.
+
+One ``WalkingController`` drives Cassie in a ``Scene``. Call order per simulation step (the
+controller sees the current kinematics with no second forward pass, DESIGN.md 4b item 8):
+``mj_step1`` → ``controller.step(data)`` (writes ``data.ctrl``) → ``mj_step2``.
+
+Rates: the joint PD runs every simulation step (``rates.pd_hz``); stepping, IK and feed-forward
+run at ``rates.planner_hz``. Between planner ticks the PD holds q^d + q̇^d (t − t_plan) and the
+last feed-forward torque.
+
+Gait: after a double-support shift of the COM onto the first stance foot's P2 mid-stance point,
+the robot walks in single support (T_DSP = 0 by default), switching stance at the end of the
+step or once past ``swing.early_touchdown_phase`` when the swing foot's touch sensor fires. The
+step length per plane is the H-LIP law u = u^H + K (x̂⁻ − x^H), re-planned every planner tick
+on the pre-impact state x̂⁻ predicted in closed form over the time left in the step.
+
+Outputs (single support, 11 rows): COM x, y held at their measured values (zero error, measured
+velocity: the underactuated LIP directions must not be "corrected" through the stance leg,
+DESIGN.md 4b item 2) and COM z; pelvis orientation (roll, pitch, yaw = heading); swing-foot
+position and its yaw and pitch (roll about the line foot left free). The paper's stance-hip-yaw
+output is replaced by pelvis yaw (the same degree of freedom in single support, named in the
+world frame so the heading needs no hip-angle bookkeeping); its stance-foot-pitch output is
+dropped because the stance-foot pitch is already fixed by the contact rows of the null space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from safewalk.config import ControllerConfig
+from safewalk.gait.hlip import HlipModel, lip_flow, lqr_gain, p1_orbit, p2_orbit
+from safewalk.gait.swing import SwingTrajectory
+from safewalk.navigation import Navigator
+from safewalk.robot.cassie import FOOT_RADIUS
+from safewalk.robot.kinematics import CassieKinematics, quat_error, quat_yaw, yaw_quat
+from safewalk.wbc.projection import gravity_feedforward, nullspace_basis, projected_ik
+from safewalk.world.scene import Scene
+
+LEFT, RIGHT = 0, 1
+# Height of the (flat) floor [m]: a fact of the world, not of a foot that may not have landed.
+FLOOR_HEIGHT = 0.0
+# Duration of the initial double-support COM shift [s] (DESIGN.md 4b item 5).
+SHIFT_DURATION = 0.6
+# Touch-sensor force above which a foot counts as on the floor [N].
+TOUCH_THRESHOLD = 10.0
+# Relative singular-value cut-offs: IK rank check; feed-forward in single and double support
+# (DESIGN.md 4d: the double-support matrix has a near-singular roll mode about the foot line).
+IK_RCOND = 1e-4
+FF_RCOND_SINGLE = 1e-6
+FF_RCOND_DOUBLE = 1e-3
+
+
+@dataclass
+class GaitState:
+    """Where the gait is (part of the controller's state, logged by the runner).
+
+    Attributes:
+        mode: ``"shift"`` (initial double support) or ``"walk"`` (single support).
+        stance: Stance leg (0 left, 1 right) in single support.
+        step_time: Time since the start of the current step [s].
+        step_count: Number of completed steps.
+        swing_target: Current landing target of the swing foot, world x, y [m].
+        last_step: Last realised step (x, y) in the heading frame [m].
+        velocity_integral: Per-step integral on velocity error (sagittal, lateral) [m/s].
+    """
+
+    mode: str = "shift"
+    stance: int = RIGHT
+    step_time: float = 0.0
+    step_count: int = 0
+    swing_target: np.ndarray | None = None
+    last_step: np.ndarray | None = None
+    velocity_integral: np.ndarray | None = None
+
+
+class WalkingController:
+    """H-LIP walking with a projection-IK whole-body controller.
+
+    Args:
+        scene: The compiled scene.
+        config: Controller parameters.
+        goal: Goal x, y [m].
+        heading: Desired heading [rad] (the start yaw: the robot walks in any direction
+            without turning).
+    """
+
+    def __init__(self, scene: Scene, config: ControllerConfig, goal: np.ndarray,
+                 heading: float = 0.0) -> None:
+        self.scene = scene
+        self.model = scene.model
+        self.index = scene.index
+        self.config = config
+        self.kin = CassieKinematics(self.model, self.index)
+        self.goal = np.asarray(goal, float)
+        self.heading = float(heading)
+        hc = config.hlip
+        self.hlip = HlipModel(hc.z0, hc.t_ssp, hc.t_dsp)
+        self.gain = lqr_gain(self.hlip, q=hc.lqr_q, r=hc.lqr_r)
+        self.sim_dt = self.model.opt.timestep
+        self.planner_every = round(config.rates.pd_hz / config.rates.planner_hz)
+        if abs(1.0 / self.sim_dt - config.rates.pd_hz) > 1e-6 * config.rates.pd_hz:
+            raise ValueError("controller.rates.pd_hz must equal 1 / simulation timestep")
+        self.planner_dt = self.planner_every * self.sim_dt
+        self._integral_gains = np.array([hc.velocity_integral_gain,
+                                         hc.lateral_velocity_integral_gain])
+        g = config.gains
+        leg_gains = {
+            "stance": (np.array(g.stance_kp), np.array(g.stance_kd)),
+            "swing": (np.array(g.swing_kp), np.array(g.swing_kd)),
+            "double": (np.array(g.double_kp), np.array(g.double_kd)),
+        }
+        self._gains = leg_gains
+        nu = self.model.nu
+        self.kp = np.zeros(nu)
+        self.kd = np.zeros(nu)
+        self.q_des = np.zeros(nu)
+        self.qdot_des = np.zeros(nu)
+        self.tau_ff = np.zeros(nu)
+        self.tau = np.zeros(nu)
+        self.saturated = False
+        self._t_plan = 0.0
+        self._tick = 0
+        self.gait = GaitState()
+        self.navigator: Navigator | None = None
+        self._swing: SwingTrajectory | None = None
+        self._step_start_com = np.zeros(2)
+        self._step_start_time = 0.0
+        self._prev_step_start_com: np.ndarray | None = None
+        self._prev_step_start_time = 0.0
+        self._swing_lifted = False
+        self._shift_from = np.zeros(3)
+        self._shift_to = np.zeros(3)
+        self.desired_velocity = np.zeros(2)
+        self.ik_rank = 0
+
+    # ------------------------------------------------------------------ public API
+    def reset(self, data: mujoco.MjData) -> None:
+        """Initialise the gait from the current (standing, double-support) state."""
+        self._tick = 0
+        self.gait = GaitState(velocity_integral=np.zeros(2), last_step=np.zeros(2))
+        self.kin.update(data)
+        pelvis = data.qpos[0:2].copy()
+        self.navigator = Navigator(pelvis, self.goal, self.config.navigation,
+                                   start_time=data.time + SHIFT_DURATION)
+        stance = self.gait.stance
+        pivot = self.kin.ankle_pos[stance]
+        self._shift_from = self.kin.com.copy()
+        # Mid-stance of the right-foot stance on the in-place P2 orbit: flow x_a back half a
+        # step (x_a ends the right stance). The sagittal offset is zero at mid-stance.
+        x_a = p2_orbit(self.hlip, 0.0, self.config.hlip.step_width)[0]
+        p_mid, _ = lip_flow(x_a[0], x_a[1], -0.5 * self.hlip.t_ssp, self.hlip.lam)
+        if stance == LEFT:
+            p_mid = -p_mid
+        offset = self._to_world(np.array([0.0, float(p_mid)]))
+        ground = FLOOR_HEIGHT
+        self._shift_to = np.array([pivot[0] + offset[0], pivot[1] + offset[1],
+                                   ground + self.config.hlip.z0])
+        self._shift_start = data.time
+
+    def step(self, data: mujoco.MjData) -> None:
+        """One control tick: planner every ``planner_every`` ticks, PD every tick."""
+        if self._tick % self.planner_every == 0:
+            self._plan(data)
+            self._t_plan = data.time
+        self._tick += 1
+        motors = self.index.motor_dofs
+        elapsed = data.time - self._t_plan
+        q = data.qpos[self.index.motor_qpos]
+        qdot = data.qvel[motors]
+        tau = (self.kp * (self.q_des + self.qdot_des * elapsed - q)
+               + self.kd * (self.qdot_des - qdot) + self.tau_ff)
+        ctrl = tau / self.index.gear
+        clipped = np.clip(ctrl, -self.index.ctrl_max, self.index.ctrl_max)
+        self.saturated = bool(np.any(clipped != ctrl))
+        self.tau = clipped * self.index.gear
+        data.ctrl[:] = clipped
+
+    # ------------------------------------------------------------------ planner
+    def _to_world(self, local_xy: np.ndarray) -> np.ndarray:
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        return np.array([c * local_xy[0] - s * local_xy[1], s * local_xy[0] + c * local_xy[1]])
+
+    def _to_local(self, world_xy: np.ndarray) -> np.ndarray:
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        return np.array([c * world_xy[0] + s * world_xy[1], -s * world_xy[0] + c * world_xy[1]])
+
+    def _touching(self, data: mujoco.MjData, leg: int) -> bool:
+        return bool(data.sensordata[self.scene.touch_sensors[leg]] > TOUCH_THRESHOLD)
+
+    def _plan(self, data: mujoco.MjData) -> None:
+        kin = self.kin
+        kin.update(data)
+        com_vel = kin.com_jac @ data.qvel
+        if self.gait.mode == "shift":
+            self._plan_shift(data, com_vel)
+        else:
+            self._plan_walk(data, com_vel)
+
+    def _set_gains(self, roles: tuple[str, str]) -> None:
+        for leg, role in enumerate(roles):
+            kp, kd = self._gains[role]
+            self.kp[5 * leg:5 * leg + 5] = kp
+            self.kd[5 * leg:5 * leg + 5] = kd
+
+    def _pelvis_rows(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Pelvis orientation rows and their damped error e + T_d (0 − ω) (world frame)."""
+        err = quat_error(yaw_quat(self.heading), data.qpos[3:7])
+        omega = self.kin.pelvis_jac_rot @ data.qvel
+        return self.kin.pelvis_jac_rot, err - self.config.task.pelvis_damping_time * omega
+
+    def _plan_shift(self, data: mujoco.MjData, com_vel: np.ndarray) -> None:
+        """Double support: move the COM to the first stance foot's mid-stance point."""
+        kin = self.kin
+        s = min((data.time - self._shift_start) / SHIFT_DURATION, 1.0)
+        blend = 3 * s * s - 2 * s * s * s
+        blend_rate = (6 * s - 6 * s * s) / SHIFT_DURATION if s < 1.0 else 0.0
+        com_des = self._shift_from + (self._shift_to - self._shift_from) * blend
+        com_vel_des = (self._shift_to - self._shift_from) * blend_rate
+        pelvis_jac, pelvis_err = self._pelvis_rows(data)
+        task_jac = np.vstack((kin.com_jac, pelvis_jac))
+        com_err = com_des - kin.com
+        com_err[2] += self.config.task.com_height_damping_time * (com_vel_des[2] - com_vel[2])
+        error = np.concatenate((com_err, pelvis_err))
+        velocity = np.concatenate((com_vel_des, np.zeros(3)))
+        constraints = np.vstack((kin.loop_jac, kin.spring_jac,
+                                 kin.foot_contact_rows(LEFT, False),
+                                 kin.foot_contact_rows(RIGHT, False)))
+        self._solve(data, task_jac, error, velocity, constraints)
+        ff_constraints = np.vstack((kin.loop_jac, kin.spring_jac,
+                                    kin.foot_jac_pos[LEFT], kin.foot_jac_pos[RIGHT]))
+        self.tau_ff = gravity_feedforward(nullspace_basis(ff_constraints),
+                                          self.index.motor_dofs, data.qfrc_bias,
+                                          rcond=FF_RCOND_DOUBLE)
+        self._set_gains(("double", "double"))
+        if s >= 1.0:
+            self._begin_walk(data, kin.com[:2].copy())
+
+    def _begin_walk(self, data: mujoco.MjData, com_xy: np.ndarray) -> None:
+        gait = self.gait
+        gait.mode = "walk"
+        # The shift ends at mid-stance of the orbit: the first step is a half step.
+        gait.step_time = 0.5 * self.hlip.t_ssp
+        self._start_swing(data, com_xy)
+
+    def _start_swing(self, data: mujoco.MjData, com_xy: np.ndarray) -> None:
+        swing = 1 - self.gait.stance
+        self._swing = SwingTrajectory(
+            start=self.kin.rigid_foot_pos[swing].copy(),
+            apex_height=self.config.swing.apex_height,
+            strike_depth=self.config.swing.strike_depth,
+            ground_z=FLOOR_HEIGHT + FOOT_RADIUS,
+        )
+        self._step_start_com = com_xy
+        self._step_start_time = data.time
+        self._swing_lifted = False
+
+    def _switch_stance(self, data: mujoco.MjData) -> None:
+        gait = self.gait
+        kin = self.kin
+        old_stance = gait.stance
+        new_stance = 1 - old_stance
+        step_world = kin.ankle_pos[new_stance][:2] - kin.ankle_pos[old_stance][:2]
+        gait.last_step = self._to_local(step_world)
+        # Per-step integral of the velocity error on the orbit velocity (DESIGN.md 4d): the
+        # H-LIP pivot is not the foot centre, which biases the realised speed like a wrong gain.
+        # The lateral COM sways by about a step width every step, so its average velocity is
+        # taken over the last two steps (one P2 period).
+        duration = data.time - self._step_start_time
+        if duration > 0.5 * self.hlip.t_ssp:
+            com_xy = kin.com[:2].copy()
+            realised = self._to_local(com_xy - self._step_start_com) / duration
+            if self._prev_step_start_com is not None:
+                two_step = data.time - self._prev_step_start_time
+                realised[1] = self._to_local(com_xy - self._prev_step_start_com)[1] / two_step
+            else:
+                realised[1] = self.desired_velocity[1]
+            hc = self.config.hlip
+            gait.velocity_integral = np.clip(
+                gait.velocity_integral + self._integral_gains
+                * (self.desired_velocity - realised),
+                -hc.velocity_integral_max, hc.velocity_integral_max)
+        self._prev_step_start_com = self._step_start_com
+        self._prev_step_start_time = self._step_start_time
+        gait.stance = new_stance
+        gait.step_time = 0.0
+        gait.step_count += 1
+        self._start_swing(data, kin.com[:2].copy())
+
+    def _plan_walk(self, data: mujoco.MjData, com_vel: np.ndarray) -> None:
+        gait, kin, hc = self.gait, self.kin, self.config.hlip
+        gait.step_time += self.planner_dt
+        swing = 1 - gait.stance
+        phase = gait.step_time / hc.t_ssp
+        touching = self._touching(data, swing)
+        self._swing_lifted |= not touching
+        # A touch ends the step early only once the swing foot has left the floor: right after
+        # lift-off (and at the start of the first, half-length step) it is still down.
+        if phase >= 1.0 or (phase > self.config.swing.early_touchdown_phase
+                            and self._swing_lifted and touching):
+            self._switch_stance(data)
+            swing = 1 - gait.stance
+            phase = gait.step_time / hc.t_ssp
+        stance = gait.stance
+        # H-LIP state per plane in the heading frame, predicted to the end of the step. With the
+        # stance toe passive the ground force passes through the ankle: that is the pivot.
+        pivot = kin.ankle_pos[stance][:2]
+        p = self._to_local(kin.com[:2] - pivot)
+        v = self._to_local(com_vel[:2])
+        time_left = max(hc.t_ssp - gait.step_time, 0.0)
+        p_pre, v_pre = lip_flow(p, v, time_left, self.hlip.lam)
+        pelvis_xy = data.qpos[0:2]
+        self.desired_velocity = self.navigator.desired_velocity(data.time, pelvis_xy,
+                                                                self.heading)
+        orbit_velocity = self.desired_velocity + gait.velocity_integral
+        x_star, u_x = p1_orbit(self.hlip, float(orbit_velocity[0]))
+        x_a, x_b, u_a, u_b = p2_orbit(self.hlip, float(orbit_velocity[1]), hc.step_width)
+        # Left swing (right stance) takes step u_a after the pre-impact state x_a.
+        x_lat, u_lat = (x_a, u_a) if swing == LEFT else (x_b, u_b)
+        k = self.gain
+        step_x = u_x + k[0] * (p_pre[0] - x_star[0]) + k[1] * (v_pre[0] - x_star[1])
+        step_y = u_lat + k[0] * (p_pre[1] - x_lat[0]) + k[1] * (v_pre[1] - x_lat[1])
+        step_x = float(np.clip(step_x, -hc.step_x_max, hc.step_x_max))
+        if swing == LEFT:
+            step_y = float(np.clip(step_y, hc.step_y_min, hc.step_y_max))
+        else:
+            step_y = float(np.clip(step_y, -hc.step_y_max, -hc.step_y_min))
+        target = (pivot + self._to_world(np.array([step_x, step_y]) + kin.ankle_to_centre[swing]))
+        gait.swing_target = target
+        foot_des, foot_vel_des = self._swing.evaluate(target, phase, hc.t_ssp)
+        # Tasks.
+        pelvis_jac, pelvis_err = self._pelvis_rows(data)
+        com_err = np.array([0.0, 0.0, FLOOR_HEIGHT + hc.z0 - kin.com[2]
+                            - self.config.task.com_height_damping_time * com_vel[2]])
+        pelvis_vel_xy = kin.pelvis_jac_pos[:2] @ data.qvel
+        com_vel_des = np.array([pelvis_vel_xy[0], pelvis_vel_xy[1], 0.0])
+        foot_axes = kin.foot_orientation_rows(swing)
+        foot_q_des = np.zeros(4)
+        mujoco.mju_mulQuat(foot_q_des, yaw_quat(self.heading), kin.foot_home_quat[swing])
+        foot_rot_err = foot_axes @ quat_error(foot_q_des, kin.rigid_foot_quat[swing])
+        # Pelvis x, y held where they are (rows 0-1) and COM height (row 2).
+        task_jac = np.vstack((kin.pelvis_jac_pos[:2], kin.com_jac[2:], pelvis_jac,
+                              kin.foot_jac_pos[swing],
+                              foot_axes @ kin.foot_jac_rot[swing]))
+        error = np.concatenate((com_err, pelvis_err, foot_des - kin.rigid_foot_pos[swing],
+                                foot_rot_err))
+        velocity = np.concatenate((com_vel_des, np.zeros(3), foot_vel_des, np.zeros(2)))
+        constraints = np.vstack((kin.loop_jac, kin.spring_jac,
+                                 kin.foot_contact_rows(stance, False)))
+        self._solve(data, task_jac, error, velocity, constraints)
+        ff_constraints = np.vstack((kin.loop_jac, kin.spring_jac,
+                                    kin.foot_contact_rows(stance, True)))
+        passive = np.zeros(self.model.nu, bool)
+        passive[5 * stance + 4] = True  # stance toe: passive ankle
+        self.tau_ff = gravity_feedforward(nullspace_basis(ff_constraints),
+                                          self.index.motor_dofs, data.qfrc_bias,
+                                          passive_motors=passive, rcond=FF_RCOND_SINGLE)
+        roles = ("stance", "swing") if stance == LEFT else ("swing", "stance")
+        self._set_gains(roles)
+
+    def _solve(self, data: mujoco.MjData, task_jac: np.ndarray, error: np.ndarray,
+               velocity: np.ndarray, constraints: np.ndarray) -> None:
+        basis = nullspace_basis(constraints)
+        sol = projected_ik(task_jac, basis, error, velocity, rcond=IK_RCOND)
+        motors = self.index.motor_dofs
+        self.q_des = data.qpos[self.index.motor_qpos] + sol.dq[motors]
+        self.qdot_des = sol.qdot[motors]
+        self.ik_rank = sol.rank
+
+
+def pelvis_yaw(data: mujoco.MjData) -> float:
+    """Pelvis yaw [rad] from the free joint's quaternion."""
+    return quat_yaw(data.qpos[3:7])

@@ -1,0 +1,232 @@
+"""Bezier curves and the swing-foot trajectory.
+
+A Bezier curve of degree n in Bernstein form is
+
+    B(s) = Σ_{i=0}^{n} C(n, i) sⁱ (1 − s)^{n−i} c_i,   s ∈ [0, 1],
+    B'(s) = n Σ_{i=0}^{n−1} C(n−1, i) sⁱ (1 − s)^{n−1−i} (c_{i+1} − c_i).
+
+:func:`bezier` and :func:`bezier_derivative` are the general, vectorised evaluators (binomial
+rows cached per degree). The swing trajectory runs in the control loop (≈1 kHz) with fixed
+control points, so it converts its curves once to the power basis and evaluates value and
+slope together by Horner's rule in plain Python floats: a few µs instead of ~20 µs of small
+numpy calls.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@lru_cache(maxsize=32)
+def _bernstein_tables(n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Binomial row C(n, ·) and the exponents i and n − i for a degree-n Bernstein basis."""
+    binomials = np.array([math.comb(n, i) for i in range(n + 1)], dtype=float)
+    powers = np.arange(n + 1, dtype=float)
+    for array in (binomials, powers):
+        array.flags.writeable = False
+    return binomials, powers, powers[::-1]
+
+
+def _clip_unit(s: ArrayLike) -> float | FloatArray:
+    """Clip s to [0, 1]; the scalar path avoids the overhead of ``np.clip``."""
+    if isinstance(s, (float, int)):
+        return min(max(float(s), 0.0), 1.0)
+    return np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+
+
+def _bernstein(n: int, s: float | FloatArray) -> FloatArray:
+    """Bernstein basis of degree n at s, shape s.shape + (n + 1,)."""
+    binomials, powers, rev_powers = _bernstein_tables(n)
+    s_col = np.asarray(s)[..., None]
+    return binomials * s_col**powers * (1.0 - s_col) ** rev_powers
+
+
+def _as_coeffs(coeffs: ArrayLike) -> FloatArray:
+    """Control points as a float array of shape (n + 1,) or (n + 1, d), n ≥ 0."""
+    c = np.asarray(coeffs, dtype=float)
+    if c.ndim not in (1, 2) or c.shape[0] == 0:
+        raise ValueError(f"Bezier coefficients must have shape (n+1,) or (n+1, d), got {c.shape}")
+    return c
+
+
+def bezier(coeffs: ArrayLike, s: ArrayLike) -> float | FloatArray:
+    """Evaluate a Bezier curve B(s) in Bernstein form.
+
+    Args:
+        coeffs: Control points, shape (n + 1,) for a scalar curve or (n + 1, d) for a curve in
+            d dimensions.
+        s: Curve parameter, scalar or array; clipped to [0, 1].
+
+    Returns:
+        B(s), shape s.shape (scalar curve) or s.shape + (d,).
+    """
+    c = _as_coeffs(coeffs)
+    return _bernstein(c.shape[0] - 1, _clip_unit(s)) @ c
+
+
+def bezier_derivative(coeffs: ArrayLike, s: ArrayLike) -> float | FloatArray:
+    """Evaluate dB/ds of a Bezier curve in Bernstein form.
+
+    The derivative is taken at the clipped parameter, so outside [0, 1] it holds the end-point
+    slope (one-sided at s = 0 and s = 1) rather than dropping to zero.
+
+    Args:
+        coeffs: Control points, shape (n + 1,) or (n + 1, d).
+        s: Curve parameter, scalar or array; clipped to [0, 1].
+
+    Returns:
+        dB/ds, same shape as :func:`bezier` returns.
+    """
+    c = _as_coeffs(coeffs)
+    n = c.shape[0] - 1
+    s_unit = _clip_unit(s)
+    if n == 0:
+        # A constant curve: zero slope, shaped like its value.
+        return np.zeros(np.shape(s_unit) + c.shape[1:])
+    return n * (_bernstein(n - 1, s_unit) @ np.diff(c, axis=0))
+
+
+def bezier_to_power(coeffs: ArrayLike) -> tuple[float, ...]:
+    """Power-basis coefficients (a_0, …, a_n) of a scalar Bezier curve, B(s) = Σ_k a_k s^k.
+
+    Expanding (1 − s)^{n−i} binomially gives a_k = C(n, k) Σ_{i≤k} (−1)^{k−i} C(k, i) c_i.
+
+    Args:
+        coeffs: Control points of a scalar curve, shape (n + 1,).
+
+    Returns:
+        The n + 1 power-basis coefficients, lowest order first.
+    """
+    c = _as_coeffs(coeffs)
+    if c.ndim != 1:
+        raise ValueError(f"bezier_to_power needs a scalar curve, got shape {c.shape}")
+    n = c.shape[0] - 1
+    return tuple(
+        math.comb(n, k) * math.fsum((-1) ** (k - i) * math.comb(k, i) * c[i] for i in range(k + 1))
+        for k in range(n + 1)
+    )
+
+
+def _horner(power_coeffs: tuple[float, ...], s: float) -> tuple[float, float]:
+    """Value and slope (P(s), P'(s)) of a power-basis polynomial by Horner's rule."""
+    value = 0.0
+    slope = 0.0
+    for a in reversed(power_coeffs):
+        slope = slope * s + value
+        value = value * s + a
+    return value, slope
+
+
+# Horizontal blend 0 → 1 with zero slope at lift-off and landing (doubled end control points).
+XY_BLEND_COEFFS = (0.0, 0.0, 1.0, 1.0, 1.0)
+_XY_BLEND_POWER = bezier_to_power(XY_BLEND_COEFFS)
+
+
+@dataclass(frozen=True, eq=False)
+class SwingTrajectory:
+    """Swing-foot trajectory of one step, re-targeted every tick.
+
+    Horizontal: xy(s) = start_xy + (target_xy − start_xy) b(s), b the Bezier [0, 0, 1, 1, 1].
+    Vertical, with zmax = ``apex_height`` and d = ``strike_depth``:
+
+        z(s) = ground_z + Z(s) + (start_z − ground_z)(1 − b(s)),
+        Z = Bezier [0, 0, zmax/3, zmax, zmax, zmax/2, 0, 0, −d]  (DESIGN §4b item 7),
+
+    so the foot leaves from its actual height (the blend fades the lift-off offset with the
+    same zero-slope profile as xy) and ends d below the floor so that it surely strikes.
+    ``apex_height`` is the control-point height zmax, not the peak: the foot peaks at
+    ≈ 0.658 zmax near s ≈ 0.45 (:attr:`peak_height`), 0.13 m for the prototype's zmax 0.20 m.
+
+    Compared by identity (``eq=False``): field-wise ``==`` on an ndarray field is ambiguous.
+
+    Attributes:
+        start: Lift-off foot position in the world frame [m], shape (3,).
+        apex_height: Control-point height zmax of the vertical curve above the floor [m], ≥ 0.
+        strike_depth: Depth d of the end point below the floor [m], ≥ 0.
+        ground_z: Height of the foot point when resting on the floor [m].
+    """
+
+    start: FloatArray
+    apex_height: float
+    strike_depth: float
+    ground_z: float
+    _z_power: tuple[float, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        start = np.array(self.start, dtype=float)
+        if start.shape != (3,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"SwingTrajectory.start must be 3 finite numbers, got {self.start!r}")
+        start.flags.writeable = False
+        object.__setattr__(self, "start", start)
+        for name in ("apex_height", "strike_depth"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"SwingTrajectory.{name} must be finite and >= 0, got {value!r}")
+        if not math.isfinite(self.ground_z):
+            raise ValueError(f"SwingTrajectory.ground_z must be finite, got {self.ground_z!r}")
+        object.__setattr__(self, "_z_power", bezier_to_power(self.z_coeffs))
+
+    @property
+    def z_coeffs(self) -> tuple[float, ...]:
+        """Control points of the vertical curve Z(s) relative to ``ground_z`` [m]."""
+        zmax = self.apex_height
+        return (0.0, 0.0, zmax / 3.0, zmax, zmax, zmax / 2.0, 0.0, 0.0, -self.strike_depth)
+
+    @property
+    def peak_height(self) -> float:
+        """Highest point of Z(s) above ``ground_z`` [m], ignoring the lift-off offset.
+
+        The largest value among the ends and the real roots of Z'(s) in [0, 1].
+        """
+        poly = np.polynomial.Polynomial(self._z_power)
+        roots = poly.deriv().roots()
+        real = roots[np.abs(roots.imag) < 1e-9].real
+        candidates = np.concatenate(([0.0, 1.0], real[(real >= 0.0) & (real <= 1.0)]))
+        return float(np.max(poly(candidates)))
+
+    def evaluate(
+        self, target_xy: ArrayLike, s: float, duration: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """Foot position and velocity at phase s of the swing.
+
+        Velocity is dxyz/ds · ds/dt with ds/dt = 1/duration. It treats the target as fixed:
+        the target is re-planned every tick and its rate of change is not included. Past the
+        ends (s clipped) the velocity keeps the end slope: at s ≥ 1 that is the downward
+        −8 d/duration that drives the foot into the floor, and zero in xy.
+
+        Args:
+            target_xy: Landing point in the world frame [m], shape (2,).
+            s: Swing phase (elapsed swing time / duration), clipped to [0, 1].
+            duration: Swing duration [s], > 0.
+
+        Returns:
+            ``(position, velocity)`` in the world frame [m], [m/s], shape (3,) each.
+        """
+        if not duration > 0.0:
+            raise ValueError(f"SwingTrajectory.evaluate duration must be > 0, got {duration!r}")
+        s_unit = min(max(float(s), 0.0), 1.0)
+        blend, blend_slope = _horner(_XY_BLEND_POWER, s_unit)
+        z_curve, z_slope = _horner(self._z_power, s_unit)
+        x0, y0, z0 = self.start
+        dx = float(target_xy[0]) - x0
+        dy = float(target_xy[1]) - y0
+        z_offset = z0 - self.ground_z
+        rate = 1.0 / duration
+        position = np.array(
+            [x0 + dx * blend, y0 + dy * blend, self.ground_z + z_curve + z_offset * (1.0 - blend)]
+        )
+        velocity = np.array(
+            [
+                dx * blend_slope * rate,
+                dy * blend_slope * rate,
+                (z_slope - z_offset * blend_slope) * rate,
+            ]
+        )
+        return position, velocity

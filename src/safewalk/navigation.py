@@ -1,0 +1,59 @@
+"""Goal navigation: a cubic pelvis reference from start to goal and the velocity P law.
+
+The paper (section IV-A): a pelvis reference p^{R,d}(t) by cubic-spline interpolation from the
+start to the destination and v^{R,d} = K_p (p^{R,d} − p^R), with speed limits here. Pure numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safewalk.config import NavigationConfig
+
+
+class Navigator:
+    """Pelvis reference and desired velocity toward a goal.
+
+    The reference is the cubic Hermite segment with zero end velocities,
+    p_ref(t) = p0 + (p1 − p0)(3s² − 2s³), s = clip((t − t0)/T, 0, 1), whose duration T makes its
+    peak speed 1.5 |p1 − p0| / T equal to ``config.ref_speed``.
+
+    Args:
+        start: Pelvis start position x, y [m].
+        goal: Goal x, y [m].
+        config: Gains and limits.
+        start_time: Time at which the reference leaves the start [s].
+    """
+
+    def __init__(self, start: np.ndarray, goal: np.ndarray, config: NavigationConfig,
+                 start_time: float = 0.0) -> None:
+        self.start = np.asarray(start, float)
+        self.goal = np.asarray(goal, float)
+        self.config = config
+        self.start_time = start_time
+        distance = float(np.linalg.norm(self.goal - self.start))
+        self.duration = max(1.5 * distance / config.ref_speed, 1e-6)
+
+    def reference(self, t: float) -> np.ndarray:
+        """Pelvis reference position p^{R,d}(t) [m]."""
+        s = min(max((t - self.start_time) / self.duration, 0.0), 1.0)
+        return self.start + (self.goal - self.start) * (3 * s * s - 2 * s * s * s)
+
+    def desired_velocity(self, t: float, position: np.ndarray, heading: float) -> np.ndarray:
+        """v^{R,d} = K_p (p^{R,d}(t) − p), limited per axis in the heading frame [m/s].
+
+        Args:
+            t: Time [s].
+            position: Measured pelvis x, y [m].
+            heading: Robot heading [rad] defining the sagittal (x) and lateral (y) axes.
+
+        Returns:
+            Desired velocity in the heading frame (sagittal, lateral) [m/s].
+        """
+        v_world = self.config.kp * (self.reference(t) - position)
+        c, s = np.cos(heading), np.sin(heading)
+        v_local = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
+        v_local[0] = np.clip(v_local[0], -self.config.speed_max, self.config.speed_max)
+        v_local[1] = np.clip(v_local[1], -self.config.lateral_speed_max,
+                             self.config.lateral_speed_max)
+        return v_local

@@ -1,0 +1,153 @@
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+import tomllib
+
+from safewalk.cli import main
+from safewalk.scenario import Scenario, load_scenario, scenario_from_dict
+
+
+def one_error_line(capsys, code, argv):
+    assert main(argv) == code
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("safewalk: error: ")
+    assert "Traceback" not in captured.err
+    return lines[0]
+
+
+@pytest.fixture
+def fake_runner(monkeypatch):
+    calls = []
+    runner = types.ModuleType("safewalk.runner")
+
+    def run_episode(scenario, **kwargs):
+        calls.append(("run", scenario, kwargs))
+        return {"status": "fell", "goal_error_m": 1.23456, "time_to_goal_s": None,
+                "saturation_fraction": 0.0125, "real_time_factor": 3.5}
+
+    def bench(scenario, **kwargs):
+        calls.append(("bench", scenario, kwargs))
+        return {"steps": 100, "ratio": 0.25, "rtf_raw": 18.0, "rtf_stack": 4.5}
+
+    runner.run_episode = run_episode
+    runner.bench = bench
+    monkeypatch.setitem(sys.modules, "safewalk.runner", runner)
+    return calls
+
+
+def test_scenario_show_prints_resolved_toml(capsys):
+    assert main(["scenario", "show", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert scenario_from_dict(tomllib.loads(out)) == load_scenario("paper")
+    assert "[controller.hlip]" in out
+
+
+def test_scenario_show_with_overrides(capsys):
+    assert main(["scenario", "show", "paper", "--set", "obstacles.heavy.mass_kg=20"]) == 0
+    data = tomllib.loads(capsys.readouterr().out)
+    assert {o["name"]: o["mass_kg"] for o in data["obstacles"]}["heavy"] == 20.0
+
+
+def test_scenario_list(capsys):
+    assert main(["scenario", "list"]) == 0
+    assert {"flat", "paper", "step_in_place"} <= set(capsys.readouterr().out.split())
+
+
+def test_unknown_scenario_is_usage_error(capsys):
+    line = one_error_line(capsys, 2, ["run", "nosuch"])
+    assert "nosuch" in line and "paper" in line
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [[], ["frobnicate"], ["run"], ["run", "flat", "--method", "magic"],
+     ["run", "flat", "--seed", "-3"], ["run", "flat", "--seed", "x"],
+     ["run", "flat", "--set", "goal=[1.0,nan]"], ["run", "flat", "--set", "goal"],
+     ["scenario"], ["scenario", "show", "paper", "--set", "controller.hlip.tssp=1"],
+     ["scenario", "show", "missing/file.toml"], ["bench", "--seconds", "0"],
+     ["bench", "--seconds", "nan"], ["run", "flat", "--bogus"]],
+)
+def test_bad_input_is_one_line_exit_2(capsys, fake_runner, argv):
+    one_error_line(capsys, 2, argv)
+    assert fake_runner == []
+
+
+def test_unknown_key_message_has_hint(capsys):
+    line = one_error_line(capsys, 2, ["scenario", "show", "flat", "--set", "duraton_s=3"])
+    assert "did you mean 'duration_s'" in line
+
+
+def test_run_calls_runner_and_prints_summary(capsys, fake_runner, tmp_path):
+    out = tmp_path / "out"
+    argv = ["run", "paper", "--method", "cbf", "--out", str(out), "--seed", "3", "--video",
+            "--quiet", "--set", "duration_s=5"]
+    assert main(argv) == 0
+    ((kind, scenario, kwargs),) = fake_runner
+    assert kind == "run" and isinstance(scenario, Scenario) and scenario.duration_s == 5.0
+    assert kwargs == {"method": "cbf", "seed": 3, "out_dir": out, "video": True,
+                      "progress": False}
+    text = capsys.readouterr().out
+    assert "status: fell" in text and "goal error: 1.235 m" in text
+    assert "time to goal: n/a" in text and "saturation: 1.25 % of ticks" in text
+    assert "real-time factor: 3.50x" in text and str(out) in text
+
+
+def test_run_default_out_dir(capsys, fake_runner):
+    assert main(["run", "flat"]) == 0
+    (_, _, kwargs), = fake_runner
+    assert kwargs["out_dir"] == Path("results") / "flat-baseline-0"
+    assert kwargs["progress"] is True and kwargs["video"] is False
+
+
+def test_run_out_is_a_file(capsys, fake_runner, tmp_path):
+    path = tmp_path / "f"
+    path.write_text("")
+    one_error_line(capsys, 2, ["run", "flat", "--out", str(path)])
+
+
+def test_model_not_found_is_exit_1(capsys, fake_runner, monkeypatch):
+    model = types.ModuleType("safewalk.robot.model")
+
+    class ModelNotFoundError(RuntimeError):
+        pass
+
+    def run_episode(scenario, **kwargs):
+        raise ModelNotFoundError("Cassie model not found;\nset MENAGERIE_ROOT")
+
+    model.ModelNotFoundError = ModelNotFoundError
+    monkeypatch.setitem(sys.modules, "safewalk.robot.model", model)
+    monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode", run_episode)
+    line = one_error_line(capsys, 1, ["run", "flat"])
+    assert "MENAGERIE_ROOT" in line
+
+
+def test_missing_runner_is_exit_1(capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "safewalk.runner", None)
+    assert "cannot start" in one_error_line(capsys, 1, ["run", "flat"])
+
+
+def test_bench_prints_key_value_lines(capsys, fake_runner):
+    assert main(["bench", "--seconds", "2"]) == 0
+    ((kind, scenario, kwargs),) = fake_runner
+    assert kind == "bench" and scenario.name == "flat" and kwargs == {"seconds": 2.0}
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == ["rtf_stack: 4.5", "rtf_raw: 18", "ratio: 0.25", "steps: 100"]
+
+
+def test_help_exits_zero(capsys):
+    assert main(["--help"]) == 0
+    assert "run" in capsys.readouterr().out
+
+
+def test_scenario_show_does_not_import_mujoco():
+    code = ("import sys; from safewalk.cli import main; "
+            "assert main(['scenario', 'show', 'paper']) == 0; "
+            "assert 'mujoco' not in sys.modules")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stderr

@@ -1,0 +1,405 @@
+"""Safety filters: paper's hierarchical QP, strict lexicographic priorities, all-hard baseline."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linprog, minimize
+
+from safewalk.safety.cbf import DiskBarrier, barrier_constraint
+from safewalk.safety.filter import (
+    FilterResult,
+    HardFilter,
+    LexicographicFilter,
+    PaperFilter,
+)
+
+TOL = 1e-6
+K1 = K2 = 3.0
+U_MAX = 3.0
+DT = 0.01
+GOAL = np.array([4.0, 0.0])
+# Two overlapping disks (centres 0.7 m apart, radius 0.5 m) across the straight path to GOAL.
+HEAVY = DiskBarrier((2.0, 0.35), 0.5)
+LIGHT = DiskBarrier((2.0, -0.35), 0.5)
+# Sampling tolerance on h for a ZOH input at DT [m²].
+H_TOL = 1e-3
+
+
+# --- references ----------------------------------------------------------------------------
+
+
+def box_rows(u_max):
+    """|u_j| ≤ u_max,j as rows (c, d) meaning cᵀu ≥ d."""
+    u_max = np.broadcast_to(u_max, (2,))
+    return [(np.array(c), -m) for c, m in (((1, 0), u_max[0]), ((-1, 0), u_max[0]),
+                                           ((0, 1), u_max[1]), ((0, -1), u_max[1]))]
+
+
+def brute_qp(h, f, rows, u_max=None):
+    """Exact min ½uᵀHu + fᵀu s.t. cᵀu ≥ d (and the box) by enumerating active sets in 2-D."""
+    cons = list(rows) + (box_rows(u_max) if u_max is not None else [])
+    h_inv = np.linalg.inv(h)
+    free = -h_inv @ f
+    candidates = [free]
+    for c, d in cons:
+        den = c @ h_inv @ c
+        if den > 1e-12:
+            candidates.append(free + h_inv @ c * (d - c @ free) / den)
+    for (c1, d1), (c2, d2) in itertools.combinations(cons, 2):
+        m = np.array([c1, c2], dtype=float)
+        if abs(np.linalg.det(m)) > 1e-9:
+            candidates.append(np.linalg.solve(m, [d1, d2]))
+    feasible = [u for u in candidates if all(c @ u >= d - 1e-9 for c, d in cons)]
+    if not feasible:
+        return None
+    return min(feasible, key=lambda u: 0.5 * u @ h @ u + f @ u)
+
+
+def lp_min_slack(hard, soft, u_max):
+    """min s s.t. hard rows, soft rows + s ≥ b, s ≥ 0, box; None if the hard part is infeasible."""
+    a_ub = [[-c[0], -c[1], 0.0] for c, _ in hard] + [[-c[0], -c[1], -1.0] for c, _ in soft]
+    b_ub = [-d for _, d in hard] + [-d for _, d in soft]
+    u_max = np.broadcast_to(u_max, (2,))
+    res = linprog([0, 0, 1], A_ub=a_ub or None, b_ub=b_ub or None, method="highs",
+                  bounds=[(-u_max[0], u_max[0]), (-u_max[1], u_max[1]), (0, None)])
+    return res.fun if res.status == 0 else None
+
+
+def feasible(rows, u_max):
+    return lp_min_slack(rows, [], u_max) is not None
+
+
+def brake(x, u_max, k_brake=2.0):
+    return np.clip(-k_brake * np.asarray(x)[2:], -u_max, u_max)
+
+
+# --- strategies ----------------------------------------------------------------------------
+
+vec = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0)).map(np.array)
+row = st.tuples(vec, st.floats(-10.0, 10.0)).filter(lambda r: np.linalg.norm(r[0]) > 0.2)
+u_des = st.tuples(st.floats(-6.0, 6.0), st.floats(-6.0, 6.0)).map(np.array)
+u_bound = st.floats(0.5, 5.0)
+state = st.tuples(*[st.floats(-2.0, 2.0)] * 4).map(np.array)
+
+
+def as_levels(rows_per_level):
+    return [[(np.asarray(a, float) * 1.0, float(b)) for a, b in lvl] for lvl in rows_per_level]
+
+
+# --- scenario ------------------------------------------------------------------------------
+
+
+def two_disk_levels(x):
+    a1, b1, h1 = barrier_constraint(x, HEAVY, K1, K2)
+    a2, b2, h2 = barrier_constraint(x, LIGHT, K1, K2)
+    return [[(a1, b1)], [(a2, b2)]], h1, h2
+
+
+def desired(x):
+    return np.clip(2.0 * (GOAL - x[:2]) - 2.5 * x[2:], -U_MAX, U_MAX)
+
+
+def simulate(filt, x0, seconds=12.0, check=None):
+    """Discrete-time double integrator (exact ZOH at DT) under the filtered PD-to-goal input."""
+    x = np.array(x0, dtype=float)
+    h = []
+    results = []
+    for _ in range(round(seconds / DT)):
+        levels, h1, h2 = two_disk_levels(x)
+        u_d = desired(x)
+        res = filt(x, u_d, levels)
+        if check is not None:
+            check(x, u_d, levels, res)
+        h.append((h1, h2))
+        results.append(res)
+        x = np.concatenate((x[:2] + DT * x[2:] + 0.5 * DT**2 * res.u, x[2:] + DT * res.u))
+    return x, np.array(h), results
+
+
+# --- nothing active ------------------------------------------------------------------------
+
+
+FILTERS = [PaperFilter(U_MAX, weight=1.0), LexicographicFilter(U_MAX), HardFilter(U_MAX)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(u=st.tuples(st.floats(-U_MAX, U_MAX), st.floats(-U_MAX, U_MAX)).map(np.array),
+       levels=st.lists(st.lists(st.tuples(vec, st.floats(1e-3, 5.0)), max_size=3),
+                       min_size=1, max_size=2), x=state)
+def test_returns_u_d_unchanged_when_nothing_active(u, levels, x):
+    levels = [[(a, float(a @ u) + margin) for a, margin in lvl] for lvl in levels]
+    levels = [[(a, b - 2 * margin) for (a, b), (_, margin) in zip(lvl, raw, strict=True)]
+              for lvl, raw in zip(levels, [[(a, m) for a, m in lv] for lv in levels],
+                                  strict=True)]
+    for filt in FILTERS:
+        res = filt(x, u, levels)
+        np.testing.assert_array_equal(res.u, u)
+        assert res.status == "ok" and res.exit_flags == ()
+        assert not any(res.active)
+
+
+def test_clips_u_d_to_bounds_when_nothing_active():
+    res = LexicographicFilter((1.0, 2.0))(np.zeros(4), (5.0, -5.0), [[((1.0, 0.0), -10.0)]])
+    np.testing.assert_array_equal(res.u, (1.0, -2.0))
+    assert res.exit_flags == ()
+
+
+# --- lexicographic filter ------------------------------------------------------------------
+
+
+@settings(max_examples=150, deadline=None)
+@given(levels=st.lists(st.lists(row, min_size=1, max_size=2), min_size=1, max_size=3),
+       u_d=u_des, u_max=u_bound, x=state)
+def test_lexicographic_matches_sequential_lp_reference(levels, u_d, u_max, x):
+    res = LexicographicFilter(u_max)(x, u_d, levels)
+    if not feasible(levels[0], u_max):
+        assert res.status == "fallback"
+        np.testing.assert_allclose(res.u, brake(x, u_max))
+        return
+    assert res.status != "fallback"
+    hard = list(levels[0])
+    s_ref = [0.0]
+    for lvl in levels[1:]:
+        s = lp_min_slack(hard, lvl, u_max)
+        s_ref.append(s)
+        hard += [(a, b - s) for a, b in lvl]
+    np.testing.assert_allclose(res.slack, s_ref, atol=1e-6, rtol=1e-6)
+    # Primary never relaxed; a lower level relaxed only if it conflicts with the higher ones.
+    assert all(a @ res.u >= b - 1e-7 for a, b in levels[0])
+    for k, lvl in enumerate(levels[1:], start=1):
+        if res.slack[k] > TOL:
+            higher = [(a, b - s) for j in range(k) for a, b in levels[j] for s in [s_ref[j]]]
+            assert not feasible(higher + list(lvl), u_max)
+    u_ref = brute_qp(np.eye(2), -u_d, [(a, b - s) for lvl, s in zip(levels, s_ref, strict=True)
+                                        for a, b in lvl], u_max)
+    cost, cost_ref = (float(np.sum((v - u_d) ** 2)) for v in (res.u, u_ref))
+    assert cost == pytest.approx(cost_ref, rel=1e-6, abs=1e-6)
+
+
+def test_lexicographic_strict_order_of_three_levels():
+    # Box |u| ≤ 1; L2 wants u_y ≥ 2, L3 wants u_y ≤ −2: whichever ranks higher wins fully.
+    up, down = [((0.0, 1.0), 2.0)], [((0.0, -1.0), 2.0)]
+    primary = [((-1.0, 0.0), -0.5)]  # u_x ≤ 0.5
+    filt = LexicographicFilter(1.0)
+    res = filt(np.zeros(4), (1.0, 0.0), [primary, up, down])
+    np.testing.assert_allclose(res.u, (0.5, 1.0), atol=1e-7)
+    np.testing.assert_allclose(res.slack, (0.0, 1.0, 3.0), atol=1e-6)
+    assert res.status == "relaxed" and res.active == (True, True, True)
+    assert len(res.exit_flags) == 4 and res.exit_flags[0] < 1 and all(
+        f == 1 for f in res.exit_flags[1:])
+    swapped = filt(np.zeros(4), (1.0, 0.0), [primary, down, up])
+    np.testing.assert_allclose(swapped.u, (0.5, -1.0), atol=1e-7)
+    np.testing.assert_allclose(swapped.slack, (0.0, 1.0, 3.0), atol=1e-6)
+
+
+def test_lexicographic_skips_empty_levels():
+    # No primary; the only level conflicts with the box and is relaxed, not a fallback.
+    res = LexicographicFilter(1.0)(np.zeros(4), (0.0, 0.0), [[], [((1.0, 0.0), 3.0)], []])
+    np.testing.assert_allclose(res.u, (1.0, 0.0), atol=1e-7)
+    np.testing.assert_allclose(res.slack, (0.0, 2.0, 0.0), atol=1e-6)
+    assert res.status == "relaxed"
+
+
+# --- paper filter --------------------------------------------------------------------------
+
+
+def printed_paper_qp(u_d, primary, secondary, weight, u_max):
+    """The printed problem solved directly by SLSQP, with δ as an explicit variable."""
+    (a1, b1), (a2, b2) = primary, secondary
+    bounds = [(-u_max, u_max)] * 2
+    opts = {"ftol": 1e-15, "maxiter": 1000}
+    inter = minimize(lambda u: np.sum((u_d - u) ** 2), np.zeros(2), method="SLSQP",
+                     bounds=bounds, options=opts,
+                     constraints=[{"type": "ineq", "fun": lambda u: a2 @ u - b2}])
+    if not (inter.success and a2 @ inter.x >= b2 - 1e-9):
+        inter = minimize(lambda u: np.sum((u_d - u) ** 2), np.zeros(2), method="SLSQP",
+                         options=opts, constraints=[{"type": "ineq", "fun": lambda u: a2 @ u - b2}])
+    u_i = inter.x
+    res = minimize(lambda z: np.sum((u_d - z[:2]) ** 2) + weight * z[2] ** 2, np.zeros(3),
+                   method="SLSQP", bounds=[*bounds, (None, None)], options=opts,
+                   constraints=[{"type": "ineq", "fun": lambda z: a1 @ z[:2] - b1},
+                                {"type": "eq", "fun": lambda z: z[2] - a2 @ (z[:2] - u_i)}])
+    assert res.success
+    return res.x[:2]
+
+
+@settings(max_examples=80, deadline=None)
+@given(primary=row, secondary=row, u_d=u_des, weight=st.floats(0.0, 5.0),
+       u_max=u_bound, x=state)
+def test_paper_filter_matches_printed_problem(primary, secondary, u_d, weight, u_max, x):
+    res = PaperFilter(u_max, weight)(x, u_d, [[primary], [secondary]])
+    if not feasible([primary], u_max):
+        assert res.status == "fallback"
+        np.testing.assert_allclose(res.u, brake(x, u_max))
+        return
+    expected = printed_paper_qp(u_d, primary, secondary, weight, u_max)
+    np.testing.assert_allclose(res.u, expected, atol=1e-6)
+    assert primary[0] @ res.u >= primary[1] - 1e-7
+
+
+@settings(max_examples=60, deadline=None)
+@given(primary=st.lists(row, max_size=2), secondary=st.lists(row, min_size=2, max_size=3),
+       u_d=u_des, weight=st.floats(0.01, 5.0), u_max=u_bound)
+def test_paper_filter_with_several_secondary_rows_matches_exact_qp(
+    primary, secondary, u_d, weight, u_max
+):
+    assume(feasible(primary, u_max))
+    u_i = brute_qp(np.eye(2), -u_d, secondary, u_max)
+    if u_i is None:
+        u_i = brute_qp(np.eye(2), -u_d, secondary)
+    if u_i is None:
+        u_i = u_d
+    g = weight * sum(np.outer(a, a) for a, _ in secondary)
+    expected = brute_qp(np.eye(2) + g, -(u_d + g @ u_i), primary, u_max)
+    res = PaperFilter(u_max, weight)(np.zeros(4), u_d, [primary, secondary])
+    np.testing.assert_allclose(res.u, expected, atol=1e-6)
+
+
+def test_paper_filter_rejects_more_than_two_levels():
+    with pytest.raises(ValueError, match="at most 2"):
+        PaperFilter(1.0, 1.0)(np.zeros(4), (0.0, 0.0), [[], [], []])
+
+
+def test_toy_far_inactive_secondary_paper_freezes_motion_along_its_gradient():
+    # Primary active (moving at the heavy disk), secondary disk far behind-left and inactive.
+    x = np.array([0.0, 0.0, 1.0, 0.0])
+    heavy = DiskBarrier((1.2, 0.3), 0.5)
+    light = DiskBarrier((-3.0, -3.0), 0.3)
+    a1, b1, _ = barrier_constraint(x, heavy, K1, K2)
+    a2, b2, h2 = barrier_constraint(x, light, K1, K2)
+    levels = [[(a1, b1)], [(a2, b2)]]
+    u_d = np.array([2.0, 0.0])
+    assert h2 > 10.0 and a2 @ u_d > b2 + 10.0  # far and inactive
+    paper = PaperFilter(U_MAX, weight=1.0)(x, u_d, levels)
+    lex = LexicographicFilter(U_MAX)(x, u_d, levels)
+    projection = brute_qp(np.eye(2), -u_d, [(a1, b1)], U_MAX)
+    # Lexicographic: the secondary plays no role, u is the projection onto the primary.
+    np.testing.assert_allclose(lex.u, projection, atol=1e-7)
+    assert lex.active == (True, False) and lex.slack == (0.0, 0.0)
+    # Paper: the W(a₂ᵀ(u − u^i))² term keeps a₂ᵀu near a₂ᵀu^d = a₂ᵀu^i, bending u away.
+    assert np.linalg.norm(paper.u - lex.u) > 0.3
+    assert abs(a2 @ (paper.u - u_d)) < 0.1 * abs(a2 @ (lex.u - u_d))
+    assert paper.status == "ok" and paper.active == (True, False)
+    assert np.sum((paper.u - u_d) ** 2) > np.sum((lex.u - u_d) ** 2) + 0.1
+
+
+# --- trajectories on the infeasible path ---------------------------------------------------
+
+
+def test_deadlock_path_paper_passes_lexicographic_and_hard_stall():
+    """Goal behind the overlapping pair: the printed filter trades h2 for progress; strict
+    priorities (goal last) and all-hard stop in front, since braking satisfies both disks."""
+    x0 = (0.0, 0.02, 0.0, 0.0)
+
+    def no_primary_violation(x, u_d, levels, res):
+        assert res.status != "fallback"
+        (a1, b1), = levels[0]
+        assert a1 @ res.u >= b1 - 1e-7
+
+    x_paper, h_paper, _ = simulate(PaperFilter(U_MAX, weight=1.0), x0, check=no_primary_violation)
+    assert np.linalg.norm(x_paper[:2] - GOAL) < 0.02
+    assert h_paper[:, 0].min() >= -H_TOL
+    assert h_paper[:, 1].min() < -0.1  # went through the light disk
+
+    hard = HardFilter(U_MAX)
+
+    def same_as_hard(x, u_d, levels, res):
+        # Nothing conflicts pointwise, so strict priorities reduce to the all-hard QP.
+        ref = hard(x, u_d, levels)
+        assert res.status == ref.status == "ok"
+        np.testing.assert_allclose(res.u, ref.u, atol=1e-9)
+
+    x_lex, h_lex, _ = simulate(LexicographicFilter(U_MAX), x0, check=same_as_hard)
+    assert h_lex.min() >= -H_TOL
+    assert x_lex[0] < HEAVY.center[0] - 0.3 and np.linalg.norm(x_lex[2:]) < 1e-2
+
+
+def test_pinned_against_heavy_lexicographic_keeps_primary_and_hard_falls_back():
+    """Start inside the light disk next to the heavy one: the two conditions conflict."""
+    x0 = (2.0, -0.2, 0.0, 0.0)  # h_heavy = 0.0525 ≥ 0, h_light = −0.2275 < 0
+    relaxed_steps = []
+
+    def relax_only_on_conflict(x, u_d, levels, res):
+        (a1, b1), = levels[0]
+        assert res.status != "fallback" and a1 @ res.u >= b1 - 1e-7
+        if res.slack[1] > TOL:
+            relaxed_steps.append(res.slack[1])
+            assert not feasible(levels[0] + levels[1], U_MAX)
+        else:
+            assert res.status == "ok"
+
+    x_lex, h_lex, _ = simulate(LexicographicFilter(U_MAX), x0, check=relax_only_on_conflict)
+    assert relaxed_steps  # the conflict really happened
+    assert h_lex[:, 0].min() >= -H_TOL
+    assert np.linalg.norm(x_lex[:2] - GOAL) < 0.02
+
+    x_hard, _, hard_results = simulate(HardFilter(U_MAX), x0, seconds=1.0)
+    assert hard_results[0].status == "fallback" and hard_results[0].exit_flags[0] < 0
+    assert all(r.status == "fallback" for r in hard_results)
+    np.testing.assert_allclose(x_hard, x0)  # brakes from rest: stays, never reaches the goal
+
+
+# --- fallback ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "filt", [PaperFilter(0.5, 1.0, k_brake=1.5), LexicographicFilter(0.5, k_brake=1.5),
+             HardFilter(0.5, k_brake=1.5)], ids=lambda f: type(f).__name__)
+def test_fallback_when_primary_infeasible_with_bounds(filt):
+    # 3 m/s straight at the heavy disk, 0.2 m from its edge, |u| ≤ 0.5 m/s²: cannot brake.
+    x = np.array([1.2, 0.35, 3.0, 0.2])
+    levels, h1, _ = two_disk_levels(x)
+    assert h1 > 0.0 and not feasible(levels[0], 0.5)
+    res = filt(x, (1.0, 0.0), levels)
+    assert isinstance(res, FilterResult)
+    assert res.status == "fallback" and min(res.exit_flags) < 0
+    np.testing.assert_allclose(res.u, (-0.5, -0.3))  # clip(−1.5 φ̇, ±0.5)
+    assert res.slack[0] > 0.0
+
+
+# --- validation ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("make", "name"),
+    [
+        (lambda: PaperFilter(1.0, weight=-0.1), "weight W"),
+        (lambda: PaperFilter(1.0, weight=float("nan")), "weight W"),
+        (lambda: LexicographicFilter(0.0), "u_max"),
+        (lambda: HardFilter((1.0, -1.0)), "u_max"),
+        (lambda: HardFilter(1.0, k_brake=0.0), "k_brake"),
+        (lambda: LexicographicFilter(1.0, tol=0.0), "tol"),
+    ],
+)
+def test_rejects_bad_parameters(make, name):
+    with pytest.raises(ValueError, match=name):
+        make()
+
+
+@pytest.mark.parametrize(
+    ("x", "u_d", "levels", "match"),
+    [
+        (np.zeros(3), (0.0, 0.0), [], "x must have 4"),
+        (np.zeros(4), (0.0, 0.0, 0.0), [], "x must have 4"),
+        (np.zeros(4), (np.nan, 0.0), [], "finite"),
+        (np.zeros(4), (0.0, 0.0), [[((1.0, 0.0, 0.0), 1.0)]], "2 entries"),
+        (np.zeros(4), (0.0, 0.0), [[((1.0, 0.0), float("nan"))]], "finite"),
+    ],
+)
+def test_rejects_malformed_inputs(x, u_d, levels, match):
+    for filt in FILTERS:
+        with pytest.raises(ValueError, match=match):
+            filt(x, u_d, levels)
+
+
+def test_workspace_grows_for_many_conditions():
+    rows = [((np.cos(t), np.sin(t)), -1.0) for t in np.linspace(0, 6, 20)]
+    res = HardFilter(5.0)(np.zeros(4), (4.0, 0.0), [rows[:10], rows[10:]])
+    expected = brute_qp(np.eye(2), -np.array([4.0, 0.0]),
+                        [(np.array(a), b) for a, b in rows], 5.0)
+    np.testing.assert_allclose(res.u, expected, atol=1e-7)
