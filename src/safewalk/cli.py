@@ -135,6 +135,8 @@ def _call_stack(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         return function(*args, **kwargs)
     except errors as err:  # an empty tuple catches nothing
         raise _StartError(str(err)) from err
+    except NotImplementedError as err:  # a method or option that is not built yet
+        raise _UsageError(str(err)) from err
 
 
 # --------------------------------------------------------------------------------------------

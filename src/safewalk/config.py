@@ -127,6 +127,8 @@ class NavigationConfig:
         lateral_speed_max: Lateral speed limit [m/s].
         ref_speed: Nominal speed of the spline reference [m/s].
         yaw_rate_max: Limit on the heading reference rate [rad/s].
+        accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
+            or a push of the reference) ramps instead of jumping.
         goal_tolerance: Distance at which the goal counts as reached [m].
     """
 
@@ -135,12 +137,14 @@ class NavigationConfig:
     lateral_speed_max: float = 0.2
     ref_speed: float = 0.3
     yaw_rate_max: float = 0.4
+    accel_max: float = 0.3
     goal_tolerance: float = 0.10
 
     def __post_init__(self) -> None:
         _check_positive("navigation", kp=self.kp, speed_max=self.speed_max,
                         lateral_speed_max=self.lateral_speed_max, ref_speed=self.ref_speed,
-                        yaw_rate_max=self.yaw_rate_max, goal_tolerance=self.goal_tolerance)
+                        yaw_rate_max=self.yaw_rate_max, accel_max=self.accel_max,
+                        goal_tolerance=self.goal_tolerance)
 
 
 @dataclass(frozen=True)

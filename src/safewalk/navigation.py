@@ -33,6 +33,8 @@ class Navigator:
         self.start_time = start_time
         distance = float(np.linalg.norm(self.goal - self.start))
         self.duration = max(1.5 * distance / config.ref_speed, 1e-6)
+        self._command = np.zeros(2)
+        self._command_time: float | None = None
 
     def reference(self, t: float) -> np.ndarray:
         """Pelvis reference position p^{R,d}(t) [m]."""
@@ -40,7 +42,10 @@ class Navigator:
         return self.start + (self.goal - self.start) * (3 * s * s - 2 * s * s * s)
 
     def desired_velocity(self, t: float, position: np.ndarray, heading: float) -> np.ndarray:
-        """v^{R,d} = K_p (p^{R,d}(t) − p), limited per axis in the heading frame [m/s].
+        """v^{R,d} = K_p (p^{R,d}(t) − p), limited per axis and in rate, heading frame [m/s].
+
+        The rate limit (``accel_max``) makes the call stateful: call it once per planner tick
+        with increasing ``t``.
 
         Args:
             t: Time [s].
@@ -56,4 +61,10 @@ class Navigator:
         v_local[0] = np.clip(v_local[0], -self.config.speed_max, self.config.speed_max)
         v_local[1] = np.clip(v_local[1], -self.config.lateral_speed_max,
                              self.config.lateral_speed_max)
-        return v_local
+        # The robot starts at rest: the first command is ramped from zero too.
+        elapsed = 0.0 if self._command_time is None else max(t - self._command_time, 0.0)
+        max_change = self.config.accel_max * elapsed
+        v_local = self._command + np.clip(v_local - self._command, -max_change, max_change)
+        self._command = v_local
+        self._command_time = t
+        return v_local.copy()

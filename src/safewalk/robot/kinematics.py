@@ -16,6 +16,12 @@ from safewalk.robot.cassie import FOOT_CENTRE_LOCAL, CassieIndex, RigidLegMap, c
 WORLD_Z = np.array([0.0, 0.0, 1.0])
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (``np.cross`` costs ~25 µs a call in the 1 kHz loop)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def quat_error(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
     """World-frame rotation vector e with R(q_des) = exp([e]×) R(q) [rad]."""
     local = np.zeros(3)
@@ -136,19 +142,19 @@ class CassieKinematics:
         """
         if full:
             return np.vstack((self.foot_jac_pos[leg], self.foot_jac_rot[leg]))
-        pitch_axis = np.cross(WORLD_Z, self.foot_line[leg])
+        pitch_axis = cross3(WORLD_Z, self.foot_line[leg])
         rot = np.vstack((WORLD_Z, pitch_axis)) @ self.foot_jac_rot[leg]
         return np.vstack((self.foot_jac_pos[leg], rot))
 
     def foot_orientation_rows(self, leg: int) -> np.ndarray:
         """Yaw and pitch axes (2, 3) for a foot's orientation task (roll left free)."""
-        return np.vstack((WORLD_Z, np.cross(WORLD_Z, self.foot_line[leg])))
+        return np.vstack((WORLD_Z, cross3(WORLD_Z, self.foot_line[leg])))
 
 
 def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
     """Two unit rows (2, 3) orthogonal to ``axis`` and to each other."""
     a = axis / np.linalg.norm(axis)
     helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(a, helper)
+    e1 = cross3(a, helper)
     e1 /= np.linalg.norm(e1)
-    return np.vstack((e1, np.cross(a, e1)))
+    return np.vstack((e1, cross3(a, e1)))

@@ -1,0 +1,295 @@
+"""Closed-loop episodes: build the scene, step physics and controller, detect falls, write results.
+
+``run_episode`` is what ``safewalk run`` calls. Each simulation step is
+``mj_step1`` → pushes and controller → ``mj_step2``. The run ends at the scenario's duration or
+earlier with a status: ``fell`` (pelvis below ``FALL_HEIGHT`` or a robot geom other than a foot
+touching the floor), ``diverged`` (non-finite or exploding state). ``reached`` means the pelvis
+came within the goal tolerance and the robot was still up at the end; otherwise ``timeout``.
+MuJoCo's contact forces are read here for metrics only; the controller never sees them.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import platform
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+import safewalk
+from safewalk.controller import WalkingController
+from safewalk.io import atomic_write_json, atomic_write_npz
+from safewalk.robot.kinematics import quat_yaw
+from safewalk.scenario import Scenario
+from safewalk.world.scene import BoxSpec, Scene, build_scene
+
+METHODS = ("baseline", "cbf", "cbf-dob")
+FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
+DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
+LOG_RATE_HZ = 100.0
+
+
+@dataclass
+class EpisodeMetrics:
+    """Running metrics of one episode (everything ``summary.json`` reports)."""
+
+    ticks: int = 0
+    saturated_ticks: int = 0
+    max_torque: np.ndarray = field(default_factory=lambda: np.zeros(10))
+    reached_time: float | None = None
+    yaw_errors: list[float] = field(default_factory=list)
+    step_lengths_x: list[float] = field(default_factory=list)
+    min_h: dict[str, float] = field(default_factory=dict)
+
+
+class Episode:
+    """One closed-loop run of a scenario.
+
+    Args:
+        scenario: Validated scenario.
+        method: ``baseline`` (H-LIP + WBC); the safety methods build on it.
+        seed: Random seed (perception noise, jitter).
+    """
+
+    def __init__(self, scenario: Scenario, method: str = "baseline", seed: int = 0) -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+        if method != "baseline":
+            raise NotImplementedError(
+                f"argument --method: {method!r} is not available yet; only 'baseline' runs in "
+                "this version")
+        self.scenario = scenario
+        self.method = method
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        cfg = scenario.controller
+        boxes = [BoxSpec(o.name, o.position, o.yaw, o.size, o.mass_kg, o.friction)
+                 for o in scenario.obstacles]
+        self.scene: Scene = build_scene(boxes, timestep=1.0 / cfg.rates.pd_hz)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[:] = self.scene.home_qpos(scenario.start, scenario.start_yaw)
+        mujoco.mj_forward(self.model, self.data)
+        self.controller = WalkingController(self.scene, cfg, np.asarray(scenario.goal),
+                                            heading=scenario.start_yaw)
+        self.metrics = EpisodeMetrics(min_h={o.name: math.inf for o in scenario.obstacles})
+        self._foot_geoms = set(self.scene.index.foot_geoms.tolist())
+        self._robot_geoms = set(self.scene.index.robot_geoms.tolist())
+        self._floor = self.model.geom("floor").id
+        self._last_step_count = 0
+        self.log: dict[str, list] = {k: [] for k in (
+            "t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque", "push",
+            "boxes")}
+
+    def _push_force(self, t: float) -> np.ndarray:
+        force = np.zeros(3)
+        for push in self.scenario.pushes:
+            if push.start_s <= t < push.start_s + push.duration_s:
+                force += push.force_n
+        return force
+
+    def _fell(self) -> bool:
+        if self.data.qpos[2] < FALL_HEIGHT:
+            return True
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
+            if other in self._robot_geoms and other not in self._foot_geoms:
+                return True
+        return False
+
+    def run(self, progress: bool = False) -> dict[str, Any]:
+        """Simulate to the end or to a terminal event; return the summary dict."""
+        m, d, ctrl = self.model, self.data, self.controller
+        scenario = self.scenario
+        n_ticks = round(scenario.duration_s / m.opt.timestep)
+        log_every = max(1, round(1.0 / (LOG_RATE_HZ * m.opt.timestep)))
+        pelvis = self.scene.index.pelvis_body
+        goal = np.asarray(scenario.goal)
+        tolerance = scenario.controller.navigation.goal_tolerance
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=round(scenario.duration_s, 2), unit="sim s", leave=False,
+                       bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+        status = "timeout"
+        wall_start = time.perf_counter()
+        mujoco.mj_step1(m, d)
+        ctrl.reset(d)
+        for tick in range(n_ticks):
+            push = self._push_force(d.time)
+            d.xfrc_applied[pelvis, :3] = push
+            ctrl.step(d)
+            mujoco.mj_step2(m, d)
+            self._account(tick, push, goal, tolerance, log_every)
+            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or (
+                    np.max(np.abs(d.qvel)) > DIVERGED_SPEED):
+                status = "diverged"
+                break
+            if self._fell():
+                status = "fell"
+                break
+            mujoco.mj_step1(m, d)
+            if bar is not None and tick % 2000 == 0:
+                bar.n = round(d.time, 2)
+                bar.refresh()
+        wall = time.perf_counter() - wall_start
+        if bar is not None:
+            bar.close()
+        if status == "timeout" and self.metrics.reached_time is not None:
+            status = "reached"
+        return self._summary(status, wall)
+
+    def _account(self, tick: int, push: np.ndarray, goal: np.ndarray, tolerance: float,
+                 log_every: int) -> None:
+        d, ctrl, metrics = self.data, self.controller, self.metrics
+        metrics.ticks += 1
+        metrics.saturated_ticks += ctrl.saturated
+        np.maximum(metrics.max_torque, np.abs(ctrl.tau), out=metrics.max_torque)
+        pelvis_xy = d.qpos[0:2]
+        if metrics.reached_time is None and np.linalg.norm(pelvis_xy - goal) <= tolerance:
+            metrics.reached_time = float(d.time)
+        if ctrl.gait.step_count != self._last_step_count:
+            self._last_step_count = ctrl.gait.step_count
+            metrics.step_lengths_x.append(float(ctrl.gait.last_step[0]))
+        for name, body in zip(self.scene.box_names, self.scene.box_bodies, strict=True):
+            # Clearance of the true pelvis from the box's footprint circle (no margin) [m²].
+            box = next(o for o in self.scenario.obstacles if o.name == name)
+            radius_sq = (box.size[0] ** 2 + box.size[1] ** 2) / 4
+            h = float(np.sum((pelvis_xy - d.xpos[body][:2]) ** 2) - radius_sq)
+            metrics.min_h[name] = min(metrics.min_h[name], h)
+        if tick % log_every == 0:
+            yaw = quat_yaw(d.qpos[3:7])
+            metrics.yaw_errors.append(_wrap(yaw - ctrl.heading))
+            log = self.log
+            log["t"].append(d.time)
+            log["pelvis"].append(d.qpos[0:3].copy())
+            log["yaw"].append(yaw)
+            log["com"].append(ctrl.kin.com.copy())
+            log["stance"].append(ctrl.gait.stance if ctrl.gait.mode == "walk" else -1)
+            log["desired_velocity"].append(ctrl.desired_velocity.copy())
+            log["torque"].append(ctrl.tau.copy())
+            log["push"].append(push.copy())
+            log["boxes"].append(np.array([d.xpos[b] for b in self.scene.box_bodies]).reshape(-1))
+
+    def _summary(self, status: str, wall: float) -> dict[str, Any]:
+        d, metrics, scenario = self.data, self.metrics, self.scenario
+        goal_error = float(np.linalg.norm(d.qpos[0:2] - np.asarray(scenario.goal)))
+        yaw_errors = np.abs(np.asarray(metrics.yaw_errors)) if metrics.yaw_errors else np.zeros(1)
+        displacement = {
+            name: float(np.linalg.norm(d.xpos[body][:2] - np.asarray(o.position)))
+            for name, body, o in zip(self.scene.box_names, self.scene.box_bodies,
+                                     scenario.obstacles, strict=True)
+        }
+        return {
+            "scenario": scenario.name,
+            "method": self.method,
+            "seed": self.seed,
+            "status": status,
+            "reached_goal": status == "reached",
+            "fell": status == "fell",
+            "goal_error_m": goal_error,
+            "time_to_goal_s": metrics.reached_time,
+            "sim_time_s": float(d.time),
+            "wall_time_s": wall,
+            "real_time_factor": float(d.time) / wall if wall > 0 else None,
+            "max_step_length_x_m": max((abs(s) for s in metrics.step_lengths_x), default=0.0),
+            "n_steps": len(metrics.step_lengths_x),
+            "yaw_error_max_rad": float(yaw_errors.max()),
+            "yaw_error_rms_rad": float(np.sqrt(np.mean(yaw_errors ** 2))),
+            "min_h": {k: (v if math.isfinite(v) else None) for k, v in metrics.min_h.items()},
+            "priority": [],
+            "mass_estimates_kg": {o.name: None for o in scenario.obstacles},
+            "true_masses_kg": {o.name: o.mass_kg for o in scenario.obstacles},
+            "obstacle_displacement_m": displacement,
+            "saturation_fraction": metrics.saturated_ticks / max(metrics.ticks, 1),
+            "max_joint_torque_nm": float(metrics.max_torque.max()),
+            "max_joint_torque_per_motor_nm": metrics.max_torque.round(2).tolist(),
+            "pushes": [{"start_s": p.start_s, "duration_s": p.duration_s,
+                        "force_n": list(p.force_n)} for p in scenario.pushes],
+            "rates_hz": {"pd": scenario.controller.rates.pd_hz,
+                         "planner": scenario.controller.rates.planner_hz},
+            "versions": {"safewalk": safewalk.__version__, "mujoco": mujoco.__version__,
+                         "python": platform.python_version(), "numpy": np.__version__},
+        }
+
+    def write_log(self, path: pathlib.Path) -> None:
+        """Write the time-series log as ``.npz`` (atomically)."""
+        arrays = {k: np.asarray(v) for k, v in self.log.items()}
+        arrays["box_names"] = np.asarray(self.scene.box_names, dtype=str)
+        atomic_write_npz(path, **arrays)
+
+
+def _wrap(angle: float) -> float:
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+
+
+def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
+                out_dir: pathlib.Path | None = None, video: bool = False,
+                progress: bool = False) -> dict[str, Any]:
+    """Run one episode and write ``summary.json`` and ``log.npz`` into ``out_dir``.
+
+    Args:
+        scenario: Validated scenario.
+        method: ``baseline``, ``cbf`` or ``cbf-dob``.
+        seed: Random seed.
+        out_dir: Output folder (created); nothing is written when None.
+        video: Also render ``video.mp4`` (not available yet: raises ``NotImplementedError``).
+        progress: Show a progress bar.
+
+    Returns:
+        The summary dict (also written as ``summary.json``).
+    """
+    if video:
+        raise NotImplementedError("argument --video: video output is not available yet")
+    episode = Episode(scenario, method, seed)
+    summary = episode.run(progress=progress)
+    if out_dir is not None:
+        out_dir = pathlib.Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        episode.write_log(out_dir / "log.npz")
+        atomic_write_json(out_dir / "summary.json", summary)
+    return summary
+
+
+def bench(scenario: Scenario, seconds: float = 5.0) -> dict[str, Any]:
+    """Real-time factor of the whole stack and of raw ``mj_step`` on the same scene.
+
+    Args:
+        scenario: Scenario whose scene and controller are timed.
+        seconds: Simulated seconds for each of the two measurements.
+
+    Returns:
+        ``rtf_stack``, ``rtf_raw``, their ``ratio`` and the loop rates.
+    """
+    from dataclasses import replace
+
+    timed = replace(scenario, duration_s=seconds)
+    episode = Episode(timed)
+    start = time.perf_counter()
+    summary = episode.run()
+    stack_wall = time.perf_counter() - start
+    m, d = episode.model, mujoco.MjData(episode.model)
+    d.qpos[:] = episode.scene.home_qpos(scenario.start, scenario.start_yaw)
+    n = round(seconds / m.opt.timestep)
+    start = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    raw_wall = time.perf_counter() - start
+    rtf_stack = summary["sim_time_s"] / stack_wall
+    rtf_raw = n * m.opt.timestep / raw_wall
+    return {
+        "rtf_stack": rtf_stack,
+        "rtf_raw": rtf_raw,
+        "ratio": rtf_raw / rtf_stack,
+        "status": summary["status"],
+        "sim_time_s": summary["sim_time_s"],
+        "pd_hz": scenario.controller.rates.pd_hz,
+        "planner_hz": scenario.controller.rates.planner_hz,
+        "us_per_tick_stack": 1e6 * stack_wall / max(summary["sim_time_s"] / m.opt.timestep, 1),
+        "us_per_tick_raw": 1e6 * raw_wall / n,
+    }

@@ -1,0 +1,135 @@
+"""Cassie kinematics against finite differences, and the projection IK on the real model."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from safewalk.robot.kinematics import CassieKinematics, quat_error, yaw_quat
+from safewalk.wbc.projection import nullspace_basis, projected_ik
+from safewalk.world.scene import build_scene
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scene = build_scene()
+    model = scene.model
+    kin = CassieKinematics(model, scene.index)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, scene.index.home_key)
+    rng = np.random.default_rng(3)
+    # A generic pose near home: perturb the leg joints a little.
+    dq = np.zeros(model.nv)
+    dq[6:] = rng.normal(scale=0.05, size=model.nv - 6)
+    mujoco.mj_integratePos(model, data.qpos, dq, 1.0)
+    mujoco.mj_forward(model, data)
+    return scene, kin, data
+
+
+def _perturbed(model, data, dof, eps):
+    copy = mujoco.MjData(model)
+    copy.qpos[:] = data.qpos
+    dq = np.zeros(model.nv)
+    dq[dof] = eps
+    mujoco.mj_integratePos(model, copy.qpos, dq, 1.0)
+    mujoco.mj_forward(model, copy)
+    return copy
+
+
+def _loop_residual(model, data, kin):
+    out = []
+    for leg in kin.index.legs:
+        for eq in (leg.achilles_eq, leg.plantar_eq):
+            b1, b2 = model.eq_obj1id[eq], model.eq_obj2id[eq]
+            p1 = data.xpos[b1] + data.xmat[b1].reshape(3, 3) @ model.eq_data[eq, 0:3]
+            p2 = data.xpos[b2] + data.xmat[b2].reshape(3, 3) @ model.eq_data[eq, 3:6]
+            out.append(p1 - p2)
+    return np.concatenate(out)
+
+
+def test_jacobians_match_finite_differences(setup):
+    scene, kin, data = setup
+    model = scene.model
+    kin.update(data)
+    com, foot = kin.com.copy(), kin.foot_pos.copy()
+    com_jac, foot_jac = kin.com_jac.copy(), kin.foot_jac_pos.copy()
+    eps = 1e-6
+    for dof in range(model.nv):
+        moved = _perturbed(model, data, dof, eps)
+        kin.update(moved)
+        np.testing.assert_allclose((kin.com - com) / eps, com_jac[:, dof], atol=1e-4)
+        np.testing.assert_allclose((kin.foot_pos - foot) / eps, foot_jac[:, :, dof], atol=1e-4)
+    kin.update(data)
+
+
+def test_loop_rows_are_the_connect_jacobian(setup):
+    scene, kin, _ = setup
+    model = scene.model
+    # The loops must be closed for the plantar row to be redundant: use the home pose.
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, scene.index.home_key)
+    mujoco.mj_forward(model, data)
+    kin.update(data)
+    loop = kin.loop_jac.copy()
+    residual = _loop_residual(model, data, kin)
+    assert np.linalg.matrix_rank(loop) == 10
+    eps = 1e-7
+    full = np.zeros((12, model.nv))
+    for dof in range(model.nv):
+        moved = _perturbed(model, data, dof, eps)
+        full[:, dof] = (_loop_residual(model, moved, kin) - residual) / eps
+    # Achilles rows (3 per leg) equal the finite difference of the connect residual.
+    np.testing.assert_allclose(loop[0:3], full[0:3], atol=1e-4)
+    np.testing.assert_allclose(loop[5:8], full[6:9], atol=1e-4)
+    # The 12 connect rows have two near-zero singular values, one per plantar four-bar (the
+    # row along the foot-joint axis), which the kept 10 rows do not have: they stay well
+    # conditioned for the QR of the null-space basis.
+    full_sv = np.linalg.svd(full, compute_uv=False)
+    kept_sv = np.linalg.svd(loop, compute_uv=False)
+    assert full_sv[10] < 1e-2 * full_sv[0]
+    assert kept_sv[-1] > 5e-2 * kept_sv[0]
+    kin.update(data)
+
+
+def test_ik_reaches_swing_target_and_keeps_loops_closed():
+    scene = build_scene()
+    model = scene.model
+    kin = CassieKinematics(model, scene.index)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, scene.index.home_key)
+    mujoco.mj_forward(model, data)
+    kin.update(data)
+    stance, swing = 1, 0
+    target = kin.foot_pos[swing] + np.array([0.08, 0.03, 0.10])
+    pelvis_q = data.qpos[3:7].copy()
+    stance_foot = kin.foot_pos[stance].copy()
+    loops0 = np.abs(_loop_residual(model, data, kin)).max()
+    for _ in range(30):
+        kin.update(data)
+        task = np.vstack((kin.pelvis_jac_pos, kin.pelvis_jac_rot, kin.foot_jac_pos[swing]))
+        err = np.concatenate((np.zeros(3), quat_error(pelvis_q, data.qpos[3:7]),
+                              target - kin.foot_pos[swing]))
+        constraints = np.vstack((kin.loop_jac, kin.spring_jac,
+                                 kin.foot_contact_rows(stance, False)))
+        sol = projected_ik(task, nullspace_basis(constraints), err, np.zeros(len(err)))
+        mujoco.mj_integratePos(model, data.qpos, sol.dq, 1.0)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+    kin.update(data)
+    assert np.linalg.norm(kin.foot_pos[swing] - target) < 1e-4
+    assert np.linalg.norm(kin.foot_pos[stance] - stance_foot) < 1e-3
+    # Loop closures stay closed to second order in the (0.14 m) motion.
+    assert np.abs(_loop_residual(model, data, kin)).max() < loops0 + 1e-3
+    springs = data.qpos[np.concatenate([leg.spring_qpos for leg in scene.index.legs])]
+    np.testing.assert_allclose(springs, 0.0, atol=1e-3)
+
+
+def test_quat_error_recovers_rotation():
+    err = quat_error(yaw_quat(0.3), yaw_quat(0.1))
+    np.testing.assert_allclose(err, [0.0, 0.0, 0.2], atol=1e-12)
+
+
+def test_rigid_leg_map_is_close_to_knee_plus_tarsus_constant(setup):
+    _, kin, _ = setup
+    knees = np.linspace(-2.0, -0.9, 12)
+    total = np.degrees(knees + np.array([kin.rigid_map(k) for k in knees]))
+    assert np.all((total > 11.0) & (total < 13.5))  # DESIGN.md 2: tarsus + knee ≈ 11.4–12.9°
