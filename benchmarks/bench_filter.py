@@ -1,8 +1,9 @@
 """Per-call latency of the safety filters with two obstacles (issue 4, item 5).
 
 Run: ``python benchmarks/bench_filter.py [--calls N]``. Prints median and 99th percentile in µs
-of: the CBF rows (two `barrier_constraint` calls), each filter's ``__call__`` on a state where
-the filter must solve QPs (no fast path), and one raw ``daqp.solve`` of the same 2-variable,
+of: the CBF rows (two `barrier_constraint` calls); each filter's ``__call__`` on three states: clear
+of the obstacles (u^d passes, no QP), approaching them (QPs, no conflict) and pinned between
+them (primary and secondary conflict); and one raw ``daqp.solve`` of the same 2-variable,
 2-condition size, the floor any DAQP-based filter pays per QP.
 """
 
@@ -41,6 +42,8 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=10_000)
     calls = parser.parse_args().calls
 
+    # Far from the pair: u_d already satisfies both conditions (fast path, no QP).
+    x_clear = np.array([-2.0, 0.0, 0.5, 0.0])
     # Approaching the overlapping pair, both conditions violated by u_d: every filter solves.
     x_approach = np.array([1.2, 0.05, 0.8, 0.0])
     # Inside the light disk next to the heavy one: primary and secondary conflict, so the
@@ -60,7 +63,7 @@ def main() -> None:
         "LexicographicFilter": LexicographicFilter(U_MAX),
         "HardFilter": HardFilter(U_MAX),
     }
-    for case, x in (("approach", x_approach), ("conflict", x_conflict)):
+    for case, x in (("clear", x_clear), ("approach", x_approach), ("conflict", x_conflict)):
         levels = rows(x)
         for name, filt in filters.items():
             res = filt(x, u_d, levels)

@@ -38,7 +38,7 @@ class HlipConfig:
         velocity_integral_max: Clamp on that integral term [m/s].
     """
 
-    z0: float = 0.80
+    z0: float = 0.85
     t_ssp: float = 0.35
     t_dsp: float = 0.0
     step_width: float = 0.27
@@ -68,11 +68,22 @@ class SwingConfig:
         apex_height: Peak swing-foot clearance [m].
         strike_depth: Target depth below the ground at the end of the step, so the foot strikes [m].
         early_touchdown_phase: Phase after which a floor touch of the swing foot ends the step.
+        late_touchdown_phase: Phase at which the step ends even without a touch; above 1 the
+            foot keeps descending until it lands (measured: 1.3 made walking at 0.3 and
+            0.5 m/s fall sooner, the longer steps let the pendulum run away).
     """
 
     apex_height: float = 0.20
     strike_depth: float = 0.01
     early_touchdown_phase: float = 0.5
+    late_touchdown_phase: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.early_touchdown_phase < 1.0 <= self.late_touchdown_phase:
+            raise ValueError("controller.swing needs 0 < early_touchdown_phase < 1 <= "
+                             "late_touchdown_phase")
+        if self.apex_height <= 0.0 or self.strike_depth < 0.0:
+            raise ValueError("controller.swing.apex_height must be > 0 and strike_depth >= 0")
 
 
 @dataclass(frozen=True)

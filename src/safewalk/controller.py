@@ -36,7 +36,7 @@ from safewalk.gait.swing import SwingTrajectory
 from safewalk.navigation import Navigator
 from safewalk.robot.cassie import FOOT_RADIUS
 from safewalk.robot.kinematics import CassieKinematics, quat_error, quat_yaw, yaw_quat
-from safewalk.wbc.projection import gravity_feedforward, nullspace_basis, projected_ik
+from safewalk.wbc.kernels import joint_pd_nb, wbc_solve_nb
 from safewalk.world.scene import Scene
 
 LEFT, RIGHT = 0, 1
@@ -99,6 +99,13 @@ class WalkingController:
         hc = config.hlip
         self.hlip = HlipModel(hc.z0, hc.t_ssp, hc.t_dsp)
         self.gain = lqr_gain(self.hlip, q=hc.lqr_q, r=hc.lqr_r)
+        # Orbits are linear in (velocity, width): tabulate the unit responses once instead of
+        # solving the 2x2 fixed-point systems every planner tick.
+        self._p1_unit = p1_orbit(self.hlip, 1.0)[0]
+        unit_v = p2_orbit(self.hlip, 1.0, 0.0)
+        unit_w = p2_orbit(self.hlip, 0.0, 1.0)
+        self._p2_velocity = (unit_v[0], unit_v[1])
+        self._p2_width = (unit_w[0], unit_w[1])
         self.sim_dt = self.model.opt.timestep
         self.planner_every = round(config.rates.pd_hz / config.rates.planner_hz)
         if abs(1.0 / self.sim_dt - config.rates.pd_hz) > 1e-6 * config.rates.pd_hz:
@@ -113,6 +120,11 @@ class WalkingController:
             "double": (np.array(g.double_kp), np.array(g.double_kd)),
         }
         self._gains = leg_gains
+        self._motor_dofs = self.index.motor_dofs.astype(np.int64)
+        self._no_passive = np.zeros(self.model.nu, bool)
+        # Passive stance toe per stance leg (DESIGN.md 4b item 4).
+        self._passive_toe = np.zeros((2, self.model.nu), bool)
+        self._passive_toe[0, 4] = self._passive_toe[1, 9] = True
         nu = self.model.nu
         self.kp = np.zeros(nu)
         self.kd = np.zeros(nu)
@@ -120,6 +132,9 @@ class WalkingController:
         self.qdot_des = np.zeros(nu)
         self.tau_ff = np.zeros(nu)
         self.tau = np.zeros(nu)
+        nv = self.model.nv
+        self._task_single = np.zeros((11, nv))
+        self._constraints_single = np.zeros((19, nv))
         self.saturated = False
         self._t_plan = 0.0
         self._tick = 0
@@ -166,17 +181,11 @@ class WalkingController:
             self._plan(data)
             self._t_plan = data.time
         self._tick += 1
-        motors = self.index.motor_dofs
-        elapsed = data.time - self._t_plan
-        q = data.qpos[self.index.motor_qpos]
-        qdot = data.qvel[motors]
-        tau = (self.kp * (self.q_des + self.qdot_des * elapsed - q)
-               + self.kd * (self.qdot_des - qdot) + self.tau_ff)
-        ctrl = tau / self.index.gear
-        clipped = np.clip(ctrl, -self.index.ctrl_max, self.index.ctrl_max)
-        self.saturated = bool(np.any(clipped != ctrl))
-        self.tau = clipped * self.index.gear
-        data.ctrl[:] = clipped
+        idx = self.index
+        self.saturated = joint_pd_nb(
+            self.kp, self.kd, self.q_des, self.qdot_des, data.time - self._t_plan,
+            data.qpos[idx.motor_qpos], data.qvel[idx.motor_dofs], self.tau_ff, idx.gear,
+            idx.ctrl_max, data.ctrl, self.tau)
 
     # ------------------------------------------------------------------ planner
     def _to_world(self, local_xy: np.ndarray) -> np.ndarray:
@@ -228,12 +237,11 @@ class WalkingController:
         constraints = np.vstack((kin.loop_jac, kin.spring_jac,
                                  kin.foot_contact_rows(LEFT, False),
                                  kin.foot_contact_rows(RIGHT, False)))
-        self._solve(data, task_jac, error, velocity, constraints)
+        # Feed-forward in double support: 3 force rows per foot (no ground moments).
         ff_constraints = np.vstack((kin.loop_jac, kin.spring_jac,
                                     kin.foot_jac_pos[LEFT], kin.foot_jac_pos[RIGHT]))
-        self.tau_ff = gravity_feedforward(nullspace_basis(ff_constraints),
-                                          self.index.motor_dofs, data.qfrc_bias,
-                                          rcond=FF_RCOND_DOUBLE)
+        self._solve(data, task_jac, error, velocity, constraints, ff_constraints, False,
+                    self._no_passive, FF_RCOND_DOUBLE)
         self._set_gains(("double", "double"))
         if s >= 1.0:
             self._begin_walk(data, kin.com[:2].copy())
@@ -298,8 +306,13 @@ class WalkingController:
         self._swing_lifted |= not touching
         # A touch ends the step early only once the swing foot has left the floor: right after
         # lift-off (and at the start of the first, half-length step) it is still down.
-        if phase >= 1.0 or (phase > self.config.swing.early_touchdown_phase
-                            and self._swing_lifted and touching):
+        # The step ends at touchdown of the swing foot, not by the clock alone: a switch while
+        # the landing foot is still in the air leaves the robot on the leg that must lift off.
+        # Past the nominal duration the foot keeps descending until it touches, up to
+        # ``late_touchdown_phase``.
+        swing_cfg = self.config.swing
+        if phase >= swing_cfg.late_touchdown_phase or (
+                self._swing_lifted and touching and phase > swing_cfg.early_touchdown_phase):
             self._switch_stance(data)
             swing = 1 - gait.stance
             phase = gait.step_time / hc.t_ssp
@@ -315,8 +328,12 @@ class WalkingController:
         self.desired_velocity = self.navigator.desired_velocity(data.time, pelvis_xy,
                                                                 self.heading)
         orbit_velocity = self.desired_velocity + gait.velocity_integral
-        x_star, u_x = p1_orbit(self.hlip, float(orbit_velocity[0]))
-        x_a, x_b, u_a, u_b = p2_orbit(self.hlip, float(orbit_velocity[1]), hc.step_width)
+        x_star = orbit_velocity[0] * self._p1_unit
+        u_x = orbit_velocity[0] * self.hlip.step_period
+        x_a = orbit_velocity[1] * self._p2_velocity[0] + hc.step_width * self._p2_width[0]
+        x_b = orbit_velocity[1] * self._p2_velocity[1] + hc.step_width * self._p2_width[1]
+        u_a = orbit_velocity[1] * self.hlip.step_period + hc.step_width
+        u_b = orbit_velocity[1] * self.hlip.step_period - hc.step_width
         # Left swing (right stance) takes step u_a after the pre-impact state x_a.
         x_lat, u_lat = (x_a, u_a) if swing == LEFT else (x_b, u_b)
         k = self.gain
@@ -340,34 +357,41 @@ class WalkingController:
         foot_q_des = np.zeros(4)
         mujoco.mju_mulQuat(foot_q_des, yaw_quat(self.heading), kin.foot_home_quat[swing])
         foot_rot_err = foot_axes @ quat_error(foot_q_des, kin.rigid_foot_quat[swing])
-        # Pelvis x, y held where they are (rows 0-1) and COM height (row 2).
-        task_jac = np.vstack((kin.pelvis_jac_pos[:2], kin.com_jac[2:], pelvis_jac,
-                              kin.foot_jac_pos[swing],
-                              foot_axes @ kin.foot_jac_rot[swing]))
+        # Pelvis x, y held where they are (rows 0-1) and COM height (row 2); the matrices are
+        # filled in place (this runs at the planner rate).
+        task_jac = self._task_single
+        task_jac[0:2] = kin.pelvis_jac_pos[:2]
+        task_jac[2] = kin.com_jac[2]
+        task_jac[3:6] = pelvis_jac
+        task_jac[6:9] = kin.foot_jac_pos[swing]
+        np.dot(foot_axes, kin.foot_jac_rot[swing], out=task_jac[9:11])
         error = np.concatenate((com_err, pelvis_err, foot_des - kin.rigid_foot_pos[swing],
                                 foot_rot_err))
         velocity = np.concatenate((com_vel_des, np.zeros(3), foot_vel_des, np.zeros(2)))
-        constraints = np.vstack((kin.loop_jac, kin.spring_jac,
-                                 kin.foot_contact_rows(stance, False)))
-        self._solve(data, task_jac, error, velocity, constraints)
-        ff_constraints = np.vstack((kin.loop_jac, kin.spring_jac,
-                                    kin.foot_contact_rows(stance, True)))
-        passive = np.zeros(self.model.nu, bool)
-        passive[5 * stance + 4] = True  # stance toe: passive ankle
-        self.tau_ff = gravity_feedforward(nullspace_basis(ff_constraints),
-                                          self.index.motor_dofs, data.qfrc_bias,
-                                          passive_motors=passive, rcond=FF_RCOND_SINGLE)
+        constraints = self._constraints_single
+        constraints[0:10] = kin.loop_jac
+        constraints[10:14] = kin.spring_jac
+        constraints[14:19] = kin.foot_contact_rows(stance, False)
+        # Feed-forward in single support: all six stance-foot rows, i.e. the IK rows plus the
+        # roll about the foot line; the stance toe is passive.
+        roll_row = (kin.foot_line[stance] @ kin.foot_jac_rot[stance])[None, :]
+        self._solve(data, task_jac, error, velocity, constraints, roll_row, True,
+                    self._passive_toe[stance], FF_RCOND_SINGLE)
         roles = ("stance", "swing") if stance == LEFT else ("swing", "stance")
         self._set_gains(roles)
 
     def _solve(self, data: mujoco.MjData, task_jac: np.ndarray, error: np.ndarray,
-               velocity: np.ndarray, constraints: np.ndarray) -> None:
-        basis = nullspace_basis(constraints)
-        sol = projected_ik(task_jac, basis, error, velocity, rcond=IK_RCOND)
+               velocity: np.ndarray, constraints: np.ndarray, ff_rows: np.ndarray,
+               ff_extends_ik: bool, passive: np.ndarray, ff_rcond: float) -> None:
+        """Projection IK and gravity feed-forward in one compiled call (``wbc.kernels``)."""
+        dq, qdot, rank, _, tau_ff = wbc_solve_nb(
+            constraints, task_jac, error, velocity, IK_RCOND, ff_rows, ff_extends_ik,
+            self._motor_dofs, data.qfrc_bias, passive, ff_rcond)
         motors = self.index.motor_dofs
-        self.q_des = data.qpos[self.index.motor_qpos] + sol.dq[motors]
-        self.qdot_des = sol.qdot[motors]
-        self.ik_rank = sol.rank
+        self.q_des = data.qpos[self.index.motor_qpos] + dq[motors]
+        self.qdot_des = qdot[motors]
+        self.tau_ff = tau_ff
+        self.ik_rank = rank
 
 
 def pelvis_yaw(data: mujoco.MjData) -> float:

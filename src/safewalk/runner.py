@@ -31,6 +31,8 @@ METHODS = ("baseline", "cbf", "cbf-dob")
 FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
 LOG_RATE_HZ = 100.0
+# Falls and divergence are checked every CHECK_EVERY simulation steps (5 ms at 2 kHz).
+CHECK_EVERY = 10
 
 
 @dataclass
@@ -126,13 +128,14 @@ class Episode:
             ctrl.step(d)
             mujoco.mj_step2(m, d)
             self._account(tick, push, goal, tolerance, log_every)
-            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or (
-                    np.max(np.abs(d.qvel)) > DIVERGED_SPEED):
-                status = "diverged"
-                break
-            if self._fell():
-                status = "fell"
-                break
+            if tick % CHECK_EVERY == 0:
+                if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or (
+                        np.max(np.abs(d.qvel)) > DIVERGED_SPEED):
+                    status = "diverged"
+                    break
+                if self._fell():
+                    status = "fell"
+                    break
             mujoco.mj_step1(m, d)
             if bar is not None and tick % 2000 == 0:
                 bar.n = round(d.time, 2)
@@ -193,6 +196,7 @@ class Episode:
             "reached_goal": status == "reached",
             "fell": status == "fell",
             "goal_error_m": goal_error,
+            "distance_walked_m": float(np.linalg.norm(d.qpos[0:2] - np.asarray(scenario.start))),
             "time_to_goal_s": metrics.reached_time,
             "sim_time_s": float(d.time),
             "wall_time_s": wall,

@@ -174,15 +174,3 @@ def _connect_residual(
     mujoco.mj_jac(model, data, jac1, None, p1, b1)
     mujoco.mj_jac(model, data, jac2, None, p2, b2)
     return p1 - p2, jac1 - jac2
-
-
-def connect_jacobian(
-    model: mujoco.MjModel, data: mujoco.MjData, eq: int, out: np.ndarray, scratch: np.ndarray
-) -> None:
-    """Jacobian (3 x nv) of a connect equality's position residual, written into ``out``."""
-    b1, b2 = model.eq_obj1id[eq], model.eq_obj2id[eq]
-    p1 = data.xpos[b1] + data.xmat[b1].reshape(3, 3) @ model.eq_data[eq, 0:3]
-    p2 = data.xpos[b2] + data.xmat[b2].reshape(3, 3) @ model.eq_data[eq, 3:6]
-    mujoco.mj_jac(model, data, out, None, p1, b1)
-    mujoco.mj_jac(model, data, scratch, None, p2, b2)
-    out -= scratch

@@ -8,10 +8,12 @@ constraint rows, and the stance-foot rows. The math on them lives in ``safewalk.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
-from safewalk.robot.cassie import FOOT_CENTRE_LOCAL, CassieIndex, RigidLegMap, connect_jacobian
+from safewalk.robot.cassie import FOOT_CENTRE_LOCAL, CassieIndex, RigidLegMap
 
 WORLD_Z = np.array([0.0, 0.0, 1.0])
 
@@ -72,8 +74,13 @@ class CassieKinematics:
         self.loop_jac = np.zeros((10, nv))
         self.spring_jac = np.zeros((4, nv))
         self.spring_jac[np.arange(4), index.spring_dofs] = 1.0
-        self._tmp3 = np.zeros((3, nv))
-        self._tmp3b = np.zeros((3, nv))
+        # The controller reads the loop closures from efc_J: the model must hold exactly the
+        # four connects, use a dense constraint Jacobian, and put them first.
+        if model.neq != 4 or np.any(model.eq_type != mujoco.mjtEq.mjEQ_CONNECT):
+            raise RuntimeError("expected exactly the four Cassie connect equalities")
+        if mujoco.mj_isSparse(model):
+            raise RuntimeError("CassieKinematics needs a dense constraint Jacobian")
+        self._n_connect_rows = 3 * model.neq
         # Home orientation of each foot: the desired foot frame is this rotated by the heading.
         home = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, home, index.home_key)
@@ -88,6 +95,7 @@ class CassieKinematics:
     def update(self, data: mujoco.MjData) -> None:
         """Recompute every task value and Jacobian from ``data`` (after ``mj_step1``)."""
         m, idx = self.model, self.index
+        efc = data.efc_J[:self._n_connect_rows * self.nv].reshape(self._n_connect_rows, self.nv)
         mujoco.mj_jacSubtreeCom(m, data, self.com_jac, idx.pelvis_body)
         self.com[:] = data.subtree_com[idx.pelvis_body]
         mujoco.mj_jacBody(m, data, self.pelvis_jac_pos, self.pelvis_jac_rot, idx.pelvis_body)
@@ -100,17 +108,16 @@ class CassieKinematics:
             self.ankle_pos[k] = data.xanchor[leg.foot_joint_id]
             mujoco.mj_jac(m, data, self.foot_jac_pos[k], self.foot_jac_rot[k],
                           self.foot_pos[k], body)
-            axis = data.geom_xmat[leg.foot_geom].reshape(3, 3)[:, 2].copy()
-            axis[2] = 0.0
-            self.foot_line[k] = axis / max(np.linalg.norm(axis), 1e-9)
-            # Achilles loop: all three rows. Plantar four-bar: the row along the foot-joint
-            # axis is redundant (the bar lies in the plane normal to it), so keep the two
-            # rows orthogonal to that axis.
-            connect_jacobian(m, data, leg.achilles_eq, self.loop_jac[row:row + 3], self._tmp3)
-            connect_jacobian(m, data, leg.plantar_eq, self._tmp3b, self._tmp3)
-            foot_axis = data.xaxis[leg.foot_joint_id]
-            basis = _orthonormal_complement(foot_axis)
-            self.loop_jac[row + 3:row + 5] = basis @ self._tmp3b
+            axis = data.geom_xmat[leg.foot_geom].reshape(3, 3)[:, 2]
+            norm = math.hypot(axis[0], axis[1])
+            self.foot_line[k] = (axis[0] / norm, axis[1] / norm, 0.0)
+            # Loop-closure rows straight from MuJoCo's constraint Jacobian (equality rows come
+            # first in efc_J, three per connect, in model order). Achilles loop: all three
+            # rows. Plantar four-bar: the row along the foot-joint axis is (nearly) redundant,
+            # so keep the two rows orthogonal to that axis.
+            self.loop_jac[row:row + 3] = efc[3 * leg.achilles_eq:3 * leg.achilles_eq + 3]
+            basis = _orthonormal_complement(data.xaxis[leg.foot_joint_id])
+            self.loop_jac[row + 3:row + 5] = basis @ efc[3 * leg.plantar_eq:3 * leg.plantar_eq + 3]
             row += 5
         self._rigid_feet(data)
 
@@ -152,9 +159,12 @@ class CassieKinematics:
 
 
 def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
-    """Two unit rows (2, 3) orthogonal to ``axis`` and to each other."""
-    a = axis / np.linalg.norm(axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = cross3(a, helper)
-    e1 /= np.linalg.norm(e1)
-    return np.vstack((e1, cross3(a, e1)))
+    """Two unit rows (2, 3) orthogonal to the unit vector ``axis`` and to each other."""
+    helper = _X_AXIS if abs(axis[0]) < 0.9 else _Y_AXIS
+    e1 = cross3(axis, helper)
+    e1 /= math.sqrt(e1 @ e1)
+    return np.vstack((e1, cross3(axis, e1)))
+
+
+_X_AXIS = np.array([1.0, 0.0, 0.0])
+_Y_AXIS = np.array([0.0, 1.0, 0.0])

@@ -12,8 +12,15 @@ respect the box |u_j| ≤ u_max,j and return a `FilterResult`.
   an infeasible path.
 
 Level 1 (the primary) is never relaxed. When it is infeasible together with the input bounds,
-or a QP fails (any DAQP exit flag < 1), the filters return the brake fallback
-u = clip(−k_brake φ̇, ±u_max) with status ``"fallback"``; they never raise on infeasibility.
+or the QP that enforces it fails (any DAQP exit flag < 1 is treated as infeasible), the filters
+return the brake fallback u = clip(−k_brake φ̇, ±u_max) with status ``"fallback"`` (logged at
+DEBUG level; the status is the record the planner logs); they never raise on infeasibility.
+Filters keep preallocated buffers: one instance per thread.
+
+DAQP runs with its default tolerances: a returned input may violate a condition by up to its
+primal tolerance, 1e-6 m²/s² (physically nil). Tightening it to 1e-9 made DAQP declare nearly
+antiparallel condition pairs (the robot between two obstacle centres, exactly the pinned case)
+infeasible, falsely triggering the brake. The reporting tolerance ``tol`` defaults to 10× that.
 
 QPs are solved by DAQP in the form min ½zᵀHz + fᵀz s.t. blower ≤ [z; Az] ≤ bupper (the leading
 entries of the bounds being simple bounds on z). Its exit flags: 1 optimal, 2 soft-optimal
@@ -38,18 +45,25 @@ Constraint = tuple[NDArray[np.float64] | Sequence[float], float]
 Level = Sequence[Constraint]
 """The conditions of one priority level."""
 
+Vector = NDArray[np.float64] | Sequence[float]
+"""A state or input vector: a 1-D array or a sequence of floats."""
+
 _LOG = logging.getLogger(__name__)
 
 _INF = math.inf
 
-# Weight of the ½ε‖u − u^d‖² regulariser in the lexicographic slack stages, relative to the
+# Weight ε of the ½ε‖u − u^d‖² regulariser in the lexicographic slack stages, relative to the
 # slack term ½s². It makes the stage Hessian positive definite (DAQP needs it) and picks, among
-# inputs of equal least violation, the one closest to u^d. It biases the optimal slack upwards
-# by about ε·‖u − u^d‖·‖∂s/∂u‖ ≈ 1e-8 m²/s² for planner-sized numbers, far below `tol`.
-_SLACK_REGULARISATION = 1e-8
+# inputs of equal least violation, the one closest to u^d. Where the least violation is a kink
+# (the usual case) it changes nothing as long as s*·‖a‖ > ε‖u − u^d‖; otherwise it biases s*
+# upwards by at most about ε‖u − u^d‖/‖a‖ ≲ 1e-5 m²/s² for planner-sized numbers (the lower level
+# is relaxed slightly more than necessary, never the primary). 1e-8 was tried and is too
+# ill-conditioned: DAQP then called feasible stages infeasible.
+_SLACK_REGULARISATION = 1e-6
 
-# Extra relaxation of lower levels by their found slack in the final lexicographic stage, so
-# that round-off in s* cannot make the final QP infeasible [m²/s²].
+# Extra relaxation of lower levels beyond their found slack in the later lexicographic stages
+# [m²/s²]. Relaxing by exactly s* can leave a feasible set only round-off wide (e.g. a single
+# vertex), which DAQP may call infeasible; this is far below the reporting tolerance `tol`.
 _SLACK_CUSHION = 1e-9
 
 # Initial row capacity of the preallocated QP buffers; they grow on demand.
@@ -66,7 +80,8 @@ class FilterResult:
             by more than the tolerance) or ``"fallback"`` (primary infeasible with the bounds,
             or a QP failed: u is the brake input).
         slack: Per level, the largest violation max(0, max_j (b_j − a_jᵀu)) at the returned u
-            [m²/s²]; for the lexicographic filter this is the optimal slack s*_k.
+            [m²/s²]; for the lexicographic filter this is the optimal slack s*_k (up to the
+            solver tolerance).
         exit_flags: DAQP exit flags of the QPs solved, in the order documented by the
             filter; empty when u^d (clipped to the bounds) already satisfied every condition.
         active: Per level, whether some condition is binding or violated at u
@@ -106,8 +121,11 @@ class _SafetyFilter:
     several times faster than numpy calls, which would otherwise dominate DAQP's few µs.
     """
 
-    def __init__(self, u_max: ArrayLike, k_brake: float = 2.0, tol: float = 1e-6) -> None:
-        umax = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,)).copy()
+    def __init__(self, u_max: ArrayLike, k_brake: float = 2.0, tol: float = 1e-5) -> None:
+        umax = np.asarray(u_max, dtype=np.float64)
+        if umax.shape not in ((), (1,), (2,)):
+            raise ValueError(f"u_max must be a scalar or 2 per-axis bounds, got {u_max!r}")
+        umax = np.broadcast_to(umax, (2,)).copy()
         if not np.all(np.isfinite(umax)) or np.any(umax <= 0.0):
             raise ValueError(f"u_max must be finite and > 0 [m/s^2], got {u_max!r}")
         if not (math.isfinite(k_brake) and k_brake > 0.0):
@@ -124,7 +142,7 @@ class _SafetyFilter:
         self._ws = _Workspace(_INITIAL_ROWS, umax)
         self._rows: list[tuple[float, float, float]] = []  # (a0, a1, b) of the current call
 
-    def __call__(self, x: ArrayLike, u_d: ArrayLike, levels: Sequence[Level]) -> FilterResult:
+    def __call__(self, x: Vector, u_d: Vector, levels: Sequence[Level]) -> FilterResult:
         """Filter u^d.
 
         Args:
@@ -139,8 +157,8 @@ class _SafetyFilter:
             ValueError: On malformed x, u_d or conditions, or too many levels for the filter.
         """
         # tolist() converts a whole small array at once, far cheaper than per-item float().
-        x_list = x.tolist() if isinstance(x, np.ndarray) else list(x)  # type: ignore[arg-type]
-        ud_list = u_d.tolist() if isinstance(u_d, np.ndarray) else list(u_d)  # type: ignore[arg-type]
+        x_list = x.tolist() if isinstance(x, np.ndarray) else list(x)
+        ud_list = u_d.tolist() if isinstance(u_d, np.ndarray) else list(u_d)
         if len(x_list) != 4 or len(ud_list) != 2:
             raise ValueError(f"x must have 4 entries and u_d 2, got {x!r}, {u_d!r}")
         ud0 = float(ud_list[0])
@@ -207,16 +225,15 @@ class _SafetyFilter:
             raise ValueError("condition rows and bounds must be finite")
         return spans
 
-    def _solve_rows(self, h: NDArray[np.float64], rows: range) -> tuple[NDArray[np.float64], int]:
-        """DAQP on min ½uᵀHu + fᵀu (f = self._f2) s.t. |u| ≤ u_max, a_jᵀu ≥ b_j for j in rows.
+    def _solve_rows(self, h: NDArray[np.float64], rows: int) -> tuple[NDArray[np.float64], int]:
+        """DAQP on min ½uᵀHu + fᵀu (f = self._f2) s.t. |u| ≤ u_max, a_jᵀu ≥ b_j for j < rows.
 
-        ``rows`` must be a prefix ``range(0, n)``; the bounds are those currently in
-        ``ws.lower2`` (possibly relaxed by the caller).
+        The row bounds b_j are those currently in ``ws.lower2`` (possibly relaxed by the caller).
         """
         ws = self._ws
-        n = 2 + rows.stop
+        n = 2 + rows
         u, _, flag, _ = daqp.solve(
-            h, self._f2, ws.a[: rows.stop], ws.upper2[:n], ws.lower2[:n], ws.sense[:n]
+            h, self._f2, ws.a[:rows], ws.upper2[:n], ws.lower2[:n], ws.sense[:n]
         )
         return u, int(flag)
 
@@ -273,7 +290,7 @@ class HardFilter(_SafetyFilter):
     def _solve(
         self, ud0: float, ud1: float, vel: tuple[float, float], spans: list[tuple[int, int]]
     ) -> FilterResult:
-        u, flag = self._solve_rows(self._eye, range(len(self._rows)))
+        u, flag = self._solve_rows(self._eye, len(self._rows))
         if flag < 1:
             return self._fallback(vel, spans, (flag,), "conditions infeasible with the bounds")
         return self._result(*u.tolist(), spans, (flag,), None)
@@ -318,7 +335,7 @@ class PaperFilter(_SafetyFilter):
     """
 
     def __init__(
-        self, u_max: ArrayLike, weight: float, k_brake: float = 2.0, tol: float = 1e-6
+        self, u_max: ArrayLike, weight: float, k_brake: float = 2.0, tol: float = 1e-5
     ) -> None:
         super().__init__(u_max, k_brake, tol)
         if not (math.isfinite(weight) and weight >= 0.0):
@@ -376,7 +393,7 @@ class PaperFilter(_SafetyFilter):
                 self._f2[1] = -ud1 - w * t * a1
             else:
                 ui0, ui1, flags = self._intermediate(start, end)
-                # G = W A₂ᵀA₂ (up to W) added to H, and −G u^i to f.
+                # g·· = entries of A₂ᵀA₂; H += W A₂ᵀA₂ and f −= W A₂ᵀA₂ u^i.
                 g00 = g01 = g11 = 0.0
                 for a0, a1, _ in self._rows[start:end]:
                     g00 += a0 * a0
@@ -387,7 +404,7 @@ class PaperFilter(_SafetyFilter):
             h[0, 0] += w * g00
             h[1, 1] += w * g11
             h[0, 1] = h[1, 0] = w * g01
-        u, flag = self._solve_rows(h, range(spans[0][1]))
+        u, flag = self._solve_rows(h, spans[0][1])
         flags.append(flag)
         if flag < 1:
             return self._fallback(vel, spans, tuple(flags), "primary infeasible with the bounds")
@@ -403,16 +420,20 @@ class LexicographicFilter(_SafetyFilter):
         s*_k = argmin ½s² + ½ε‖u − u^d‖²   s.t.  A_j u ≥ b_j − s*_j (j < k, s*_1 = 0),
                                                  A_k u + s ≥ b_k,  s ≥ 0,  |u| ≤ u_max;
 
-    on s ≥ 0, minimising ½s² has the same minimisers as minimising s, and the tiny ε > 0
-    (`_SLACK_REGULARISATION`) only makes the Hessian positive definite, shifting s*_k by
-    ~1e-8 m²/s². The final stage returns the input closest to u^d:
+    on s ≥ 0, minimising ½s² has the same minimisers as minimising s, and the small ε > 0
+    (`_SLACK_REGULARISATION`, 1e-6) only makes the Hessian positive definite, shifting s*_k by
+    at most ~1e-5 m²/s² (and only upwards). The final stage returns the input closest to u^d:
 
         u* = argmin ½‖u − u^d‖²   s.t.  A_k u ≥ b_k − s*_k (all k), |u| ≤ u_max.
 
     Shortcut (exact): a first QP with every level hard; if it is feasible, all s*_k = 0 and it is
     already the final stage. ``exit_flags`` = (all hard[, slack stage per non-empty level
     2..N, final]). If the primary is infeasible with the bounds, the first slack stage (or,
-    without lower levels, the all-hard QP) fails: brake fallback.
+    without lower levels, the all-hard QP) fails: brake fallback. Should the final stage fail
+    numerically, the last slack stage's input is returned (safe, least violation, only not the
+    closest to u^d); a later slack stage failing likewise keeps the previous stage's input and
+    relaxes its level by that input's violation. Later stages relax a level by
+    s*_k + `_SLACK_CUSHION` (1e-9 m²/s²).
 
     Note: the goal (u^d) ranks below every level. At a deadlock in front of two obstacles,
     where braking satisfies both, nothing conflicts, nothing is relaxed, and the filter stalls
@@ -425,7 +446,7 @@ class LexicographicFilter(_SafetyFilter):
         tol: Tolerance on condition residuals for activity and relaxation reports [m²/s²].
     """
 
-    def __init__(self, u_max: ArrayLike, k_brake: float = 2.0, tol: float = 1e-6) -> None:
+    def __init__(self, u_max: ArrayLike, k_brake: float = 2.0, tol: float = 1e-5) -> None:
         super().__init__(u_max, k_brake, tol)
         self._h3 = np.diag([_SLACK_REGULARISATION, _SLACK_REGULARISATION, 1.0])
         self._f3 = np.zeros(3)
@@ -434,7 +455,7 @@ class LexicographicFilter(_SafetyFilter):
         self, ud0: float, ud1: float, vel: tuple[float, float], spans: list[tuple[int, int]]
     ) -> FilterResult:
         m = len(self._rows)
-        u, flag = self._solve_rows(self._eye, range(m))
+        u, flag = self._solve_rows(self._eye, m)
         flags = [flag]
         if flag >= 1:
             return self._result(*u.tolist(), spans, tuple(flags), None)
@@ -446,7 +467,9 @@ class LexicographicFilter(_SafetyFilter):
         a_slack, lower2, lower3 = ws.a_slack, ws.lower2, ws.lower3
         self._f3[0] = -_SLACK_REGULARISATION * ud0
         self._f3[1] = -_SLACK_REGULARISATION * ud1
+        a_slack[:m, 2] = 0.0
         previous = None
+        u_safe = None  # input of the latest successful slack stage
         for k in lower_levels:
             start, end = spans[k]
             if previous is not None:  # the slack column belongs to level k only
@@ -458,20 +481,30 @@ class LexicographicFilter(_SafetyFilter):
                 ws.sense[: 3 + end],
             )
             flags.append(int(flag))
-            if flag < 1:
-                # Level k's slack makes it always satisfiable, so this is the primary
-                # infeasible with the bounds (first stage) or a solver failure.
+            if flag >= 1:
+                u_safe = (float(z[0]), float(z[1]))
+                relax = max(float(z[2]), 0.0)
+            elif u_safe is None:
+                # Level k's slack makes it always satisfiable, so the first stage fails only
+                # if the primary is infeasible with the bounds (or on a solver failure).
                 return self._fallback(
                     vel, spans, tuple(flags), f"slack stage of level {k + 1} failed"
                 )
-            relax = max(float(z[2]), 0.0) + _SLACK_CUSHION
+            else:
+                # The previous stage's input is feasible here, so this failure is numerical
+                # (seen on near-degenerate vertices): settle for that input's violation.
+                u0, u1 = u_safe
+                relax = max(0.0, *(b - a0 * u0 - a1 * u1 for a0, a1, b in self._rows[start:end]))
+            relax += _SLACK_CUSHION
             for j in range(start, end):
                 lower3[3 + j] -= relax
                 lower2[2 + j] -= relax
-        a_slack[previous[0] : previous[1], 2] = 0.0  # leave the slack column zero
 
-        u, flag = self._solve_rows(self._eye, range(m))
+        u, flag = self._solve_rows(self._eye, m)
         flags.append(flag)
         if flag < 1:
-            return self._fallback(vel, spans, tuple(flags), "final stage failed")
-        return self._result(*u.tolist(), spans, tuple(flags), None)
+            # The last slack stage's input satisfies the primary and every level up to its
+            # least violation, so it is a safe answer; only its closeness to u^d is lost.
+            _LOG.debug("lexicographic final stage failed (%d); using the slack-stage input", flag)
+            u = u_safe
+        return self._result(float(u[0]), float(u[1]), spans, tuple(flags), None)

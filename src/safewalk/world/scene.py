@@ -79,6 +79,8 @@ def build_scene(boxes: Sequence[BoxSpec] = (), timestep: float = 0.0005) -> Scen
     spec = cassie_scene_spec()
     spec.option.timestep = timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    # Dense constraint Jacobian: the controller reads the loop-closure rows from efc_J.
+    spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
     spec.visual.global_.offwidth, spec.visual.global_.offheight = OFFSCREEN_SIZE
     _add_touch_sensors(spec)
     # The keyframe must grow with the boxes' free joints: drop it and re-add it below.

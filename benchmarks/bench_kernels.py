@@ -1,0 +1,152 @@
+"""Per-call latency of the numba WBC kernels against the numpy reference, and their JIT cost.
+
+Run: ``python benchmarks/bench_kernels.py [--calls N]``. Inputs are dense random matrices of the
+controller's sizes (nv = 32, 10 motors): single support IK J_h 19×32, task 11×32, feed-forward
+J_h 20×32 (the IK rows plus one roll row); double support IK J_h 24×32, task 6×32, feed-forward
+J_h 20×32. Dense inputs are the worst case for the kernels (they skip zero entries of the
+left factor; real Jacobians are sparse). Prints the median and 99th percentile per call in µs
+after a warm-up, then the first-call time of every kernel in a fresh process with an empty
+on-disk cache (compile and write) and again with that cache filled (load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from safewalk.wbc import kernels as nb
+from safewalk.wbc import projection as ref
+
+NV = 32
+MOTOR_DOFS = np.array([6, 7, 8, 9, 12, 19, 20, 21, 22, 25], dtype=np.int64)
+IK_RCOND = 1e-4
+FF_RCOND = 1e-6
+
+# Run in a subprocess: import and first-call each kernel, print one "name seconds" line each.
+_FIRST_CALL_SCRIPT = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from safewalk.wbc import kernels as nb
+print("import", time.perf_counter() - t0)
+rng = np.random.default_rng(0)
+jh, extra, task = rng.normal(size=(19, 32)), rng.normal(size=(1, 32)), rng.normal(size=(11, 32))
+e, v, c = rng.normal(size=11), rng.normal(size=11), rng.normal(size=32)
+dofs, mask = np.arange(10, dtype=np.int64), np.zeros(10, dtype=np.bool_)
+calls = [
+    ("nullspace_basis_nb", lambda: nb.nullspace_basis_nb(jh)),
+    ("nullspace_reduce_nb", lambda: nb.nullspace_reduce_nb(nb.nullspace_basis_nb(jh), extra)),
+    ("projected_ik_nb", lambda: nb.projected_ik_nb(task, nb.nullspace_basis_nb(jh), e, v, 1e-4)),
+    ("gravity_feedforward_nb",
+     lambda: nb.gravity_feedforward_nb(nb.nullspace_basis_nb(jh), dofs, c, mask, 1e-6)),
+    ("wbc_solve_nb",
+     lambda: nb.wbc_solve_nb(jh, task, e, v, 1e-4, extra, True, dofs, c, mask, 1e-6)),
+]
+for name, fn in calls:
+    t0 = time.perf_counter()
+    fn()
+    print(name, time.perf_counter() - t0)
+"""
+
+
+def _time(fn: Callable[[], object], calls: int) -> tuple[float, float]:
+    for _ in range(min(calls, 500)):  # warm caches and allocator
+        fn()
+    samples = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        t0 = clock()
+        fn()
+        samples[i] = clock() - t0
+    return float(np.median(samples)) / 1e3, float(np.percentile(samples, 99)) / 1e3
+
+
+def _first_calls(cache_dir: str) -> list[tuple[str, float]]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL_SCRIPT], env=env, check=True,
+                         capture_output=True, text=True).stdout
+    return [(name, float(sec)) for name, sec in (line.split() for line in out.splitlines())]
+
+
+def _cases(rng: np.random.Generator) -> list[tuple[str, Callable[[], object],
+                                                   Callable[[], object]]]:
+    """(label, numpy reference call, numba call) for each kernel at the controller's sizes."""
+    cases = []
+    bias = rng.normal(size=NV)
+    none_passive = np.zeros(MOTOR_DOFS.size, dtype=np.bool_)
+    toe_passive = none_passive.copy()
+    toe_passive[4] = True
+    for phase, m_ik, k, m_ff in (("SS", 19, 11, 20), ("DS", 24, 6, 20)):
+        jh = rng.normal(size=(m_ik, NV))
+        task = rng.normal(size=(k, NV))
+        err, vel = rng.normal(size=k), rng.normal(size=k)
+        z = nb.nullspace_basis_nb(jh)
+        ff_jh = np.vstack((jh, rng.normal(size=(1, NV)))) if phase == "SS" else (
+            rng.normal(size=(m_ff, NV)))
+        z_ff = nb.nullspace_basis_nb(ff_jh)
+        passive = toe_passive if phase == "SS" else none_passive
+        cases += [
+            (f"{phase} nullspace_basis {m_ik}x{NV}",
+             lambda jh=jh: ref.nullspace_basis(jh), lambda jh=jh: nb.nullspace_basis_nb(jh)),
+            (f"{phase} projected_ik {k}x{NV}",
+             lambda t=task, z=z, e=err, v=vel: ref.projected_ik(t, z, e, v, IK_RCOND),
+             lambda t=task, z=z, e=err, v=vel: nb.projected_ik_nb(t, z, e, v, IK_RCOND)),
+            (f"{phase} nullspace_basis {m_ff}x{NV} (FF)",
+             lambda a=ff_jh: ref.nullspace_basis(a), lambda a=ff_jh: nb.nullspace_basis_nb(a)),
+            (f"{phase} gravity_feedforward",
+             lambda z=z_ff, p=passive: ref.gravity_feedforward(z, MOTOR_DOFS, bias, p, FF_RCOND),
+             lambda z=z_ff, p=passive: nb.gravity_feedforward_nb(z, MOTOR_DOFS, bias, p,
+                                                                 FF_RCOND)),
+        ]
+        if phase == "SS":
+            extra = np.ascontiguousarray(ff_jh[-1:])
+            cases.append(("SS nullspace_reduce +1 row (vs FF QR)",
+                          lambda a=ff_jh: ref.nullspace_basis(a),
+                          lambda z=z, x=extra: nb.nullspace_reduce_nb(z, x)))
+            ff_arg, extends = extra, True
+        else:
+            ff_arg, extends = ff_jh, False
+
+        def reference(jh=jh, t=task, e=err, v=vel, a=ff_jh, p=passive) -> object:
+            ref.projected_ik(t, ref.nullspace_basis(jh), e, v, IK_RCOND)
+            return ref.gravity_feedforward(ref.nullspace_basis(a), MOTOR_DOFS, bias, p, FF_RCOND)
+
+        cases.append((f"{phase} whole tick (wbc_solve_nb)", reference,
+                      lambda jh=jh, t=task, e=err, v=vel, f=ff_arg, x=extends, p=passive:
+                      nb.wbc_solve_nb(jh, t, e, v, IK_RCOND, f, x, MOTOR_DOFS, bias, p,
+                                      FF_RCOND)))
+    return cases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=5000)
+    calls = parser.parse_args().calls
+
+    print(f"{'call':40s} {'numpy med':>10s} {'p99':>8s} {'numba med':>10s} {'p99':>8s} "
+          f"{'speed-up':>8s}   [µs, {calls} calls]")
+    for label, reference, kernel in _cases(np.random.default_rng(0)):
+        ref_med, ref_p99 = _time(reference, calls)
+        nb_med, nb_p99 = _time(kernel, calls)
+        print(f"{label:40s} {ref_med:10.1f} {ref_p99:8.1f} {nb_med:10.1f} {nb_p99:8.1f} "
+              f"{ref_med / nb_med:7.1f}x")
+
+    with tempfile.TemporaryDirectory() as cache_dir:
+        cold = _first_calls(cache_dir)
+        warm = _first_calls(cache_dir)
+    print(f"\n{'first call in a new process':40s} {'cold cache':>10s} {'warm cache':>10s}   [s]")
+    for (name, cold_s), (_, warm_s) in zip(cold, warm, strict=True):
+        print(f"{name:40s} {cold_s:10.3f} {warm_s:10.3f}")
+    print(f"{'total (import + all first calls)':40s} {sum(s for _, s in cold):10.3f} "
+          f"{sum(s for _, s in warm):10.3f}")
+
+
+if __name__ == "__main__":
+    main()

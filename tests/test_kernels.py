@@ -1,0 +1,298 @@
+import numpy as np
+import pytest
+
+from safewalk.wbc import kernels as nb
+from safewalk.wbc.projection import gravity_feedforward, nullspace_basis, projected_ik
+
+# (constraint rows, task rows, nv): single and double support of the robot alone (nv 32), the
+# scene with its extra joints (nv 38) and a few odd shapes, including more tasks than null dims.
+IK_SHAPES = [(19, 11, 32), (24, 6, 32), (19, 11, 38), (5, 4, 12), (10, 9, 15), (1, 1, 2)]
+FF_SHAPES = [(20, 32), (20, 38), (6, 10)]
+
+
+def _orthonormal(rng: np.random.Generator, n: int, r: int) -> np.ndarray:
+    return np.linalg.qr(rng.normal(size=(n, r)))[0]
+
+
+def _with_singular_values(rng: np.random.Generator, rows: int, cols: int,
+                          sigma: np.ndarray) -> np.ndarray:
+    """A (rows, cols) matrix with exactly the singular values ``sigma``."""
+    return (_orthonormal(rng, rows, sigma.size) * sigma) @ _orthonormal(rng, cols, sigma.size).T
+
+
+def _motor_dofs(rng: np.random.Generator, n: int, nu: int) -> np.ndarray:
+    return np.sort(rng.choice(n, size=nu, replace=False)).astype(np.int64)
+
+
+@pytest.mark.parametrize(("m", "n"), [(19, 32), (24, 32), (20, 32), (20, 38), (7, 20), (1, 2)])
+def test_nullspace_basis_is_orthonormal_annihilated_and_equals_numpy_qr(m, n):
+    rng = np.random.default_rng(m * n)
+    jh = rng.normal(size=(m, n))
+    z = nb.nullspace_basis_nb(jh)
+    assert z.shape == (n, n - m)
+    assert z.flags.c_contiguous
+    np.testing.assert_allclose(jh @ z, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z, np.eye(n - m), atol=1e-12)
+    projector = z @ z.T
+    np.testing.assert_allclose(projector @ projector, projector, atol=1e-12)
+    # Same reflector signs as LAPACK: the very same basis, not just the same span.
+    np.testing.assert_allclose(z, nullspace_basis(jh), atol=1e-10)
+
+
+def test_nullspace_basis_skips_columns_that_are_already_reduced():
+    # Rows e_0 and e_2 (and a row with zeros below the diagonal) need no reflection at all.
+    jh = np.zeros((3, 6))
+    jh[0, 0] = 1.0
+    jh[1, 2] = -2.0
+    jh[2, :3] = [0.5, 0.0, 1.0]
+    jh[2, 5] = 3.0
+    z = nb.nullspace_basis_nb(jh)
+    np.testing.assert_allclose(jh @ z, 0.0, atol=1e-14)
+    np.testing.assert_allclose(z.T @ z, np.eye(3), atol=1e-14)
+    np.testing.assert_allclose(z @ z.T, nullspace_basis(jh) @ nullspace_basis(jh).T, atol=1e-14)
+
+
+def test_nullspace_basis_with_a_dependent_row_still_annihilates():
+    # Outside the contract (full row rank), but the basis must stay safe to project with.
+    rng = np.random.default_rng(9)
+    jh = rng.normal(size=(6, 12))
+    jh[4] = 2.0 * jh[1] - jh[3]
+    z = nb.nullspace_basis_nb(jh)
+    np.testing.assert_allclose(jh @ z, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z, np.eye(6), atol=1e-12)
+
+
+def test_nullspace_basis_rejects_too_many_rows():
+    with pytest.raises(ValueError, match="fewer rows"):
+        nb.nullspace_basis_nb(np.ones((4, 4)))
+
+
+@pytest.mark.parametrize("shape", [(11, 13), (6, 8), (12, 10), (7, 7), (1, 5), (5, 1)])
+def test_jacobi_svd_matches_lapack(shape):
+    rng = np.random.default_rng(sum(shape))
+    x = rng.normal(size=shape)
+    u, s, vt = nb._svd_compact(x)
+    size = min(shape)
+    assert u.shape == (shape[0], size) and vt.shape == (size, shape[1])
+    np.testing.assert_allclose(s, np.linalg.svd(x, compute_uv=False), rtol=1e-12)
+    np.testing.assert_allclose((u * s) @ vt, x, atol=1e-13)
+    np.testing.assert_allclose(u.T @ u, np.eye(size), atol=1e-13)
+    np.testing.assert_allclose(vt @ vt.T, np.eye(size), atol=1e-13)
+
+
+def test_jacobi_svd_keeps_tiny_singular_values_accurate():
+    # Graded spectrum like the double-support feed-forward (a ~1e-9 internal mode).
+    rng = np.random.default_rng(3)
+    sigma = np.array([2.0, 1.0, 0.3, 1e-3, 1e-6, 1e-9])
+    u, s, vt = nb._svd_compact(_with_singular_values(rng, 12, 6, sigma))
+    np.testing.assert_allclose(s, sigma, rtol=1e-6)
+    # An exactly rank-deficient matrix: the zero singular value gets zero vectors.
+    x = np.zeros((3, 4))
+    x[0, 1] = 2.0
+    x[2, 3] = -1.0
+    u, s, vt = nb._svd_compact(x)
+    np.testing.assert_allclose(s, [2.0, 1.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose((u * s) @ vt, x, atol=1e-15)
+
+
+@pytest.mark.parametrize(("m", "k", "n"), IK_SHAPES)
+def test_projected_ik_matches_reference(m, k, n):
+    rng = np.random.default_rng(100 * m + k)
+    jh, task = rng.normal(size=(m, n)), rng.normal(size=(k, n))
+    err, vel = rng.normal(size=k), rng.normal(size=k)
+    dq, qdot, rank, sigma_min = nb.projected_ik_nb(task, nb.nullspace_basis_nb(jh), err, vel,
+                                                   1e-4)
+    # The reference gets numpy's basis: the step must not depend on the basis.
+    ref = projected_ik(task, nullspace_basis(jh), err, vel, rcond=1e-4)
+    np.testing.assert_allclose(dq, ref.dq, atol=1e-9)
+    np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9)
+    assert rank == ref.rank == min(k, n - m)
+    assert sigma_min == pytest.approx(ref.sigma_min, rel=1e-9)
+
+
+@pytest.mark.parametrize(("rcond", "expected_rank"), [(1e-2, 1), (1e-4, 2), (1e-6, 3)])
+def test_projected_ik_truncates_like_reference(rcond, expected_rank):
+    rng = np.random.default_rng(4)
+    n, r = 32, 13
+    z = _orthonormal(rng, n, r)
+    # J_ξ Z gets the singular values [1, 1e-3, 1e-5]: the cut-off decides the rank.
+    task = _with_singular_values(rng, 3, r, np.array([1.0, 1e-3, 1e-5])) @ z.T
+    err, vel = rng.normal(size=3), rng.normal(size=3)
+    dq, qdot, rank, sigma_min = nb.projected_ik_nb(task, np.ascontiguousarray(z), err, vel,
+                                                   rcond)
+    ref = projected_ik(task, z, err, vel, rcond=rcond)
+    assert rank == ref.rank == expected_rank
+    assert sigma_min == pytest.approx(ref.sigma_min, rel=1e-9)
+    # Dropped directions would amplify e by 1/σ; the kept ones are ≤ 1e5 × |e| here.
+    np.testing.assert_allclose(dq, ref.dq, atol=1e-9 * max(1.0, np.abs(ref.dq).max()))
+    np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9 * max(1.0, np.abs(ref.qdot).max()))
+
+
+def test_projected_ik_drops_duplicated_and_conflicting_rows():
+    rng = np.random.default_rng(5)
+    jh = rng.normal(size=(19, 32))
+    task = rng.normal(size=(11, 32))
+    task[7] = task[2]  # the same output twice with conflicting targets
+    err, vel = rng.normal(size=11), rng.normal(size=11)
+    z = nb.nullspace_basis_nb(jh)
+    dq, qdot, rank, _ = nb.projected_ik_nb(task, z, err, vel, 1e-4)
+    ref = projected_ik(task, z, err, vel, rcond=1e-4)
+    assert rank == ref.rank == 10
+    np.testing.assert_allclose(dq, ref.dq, atol=1e-9)
+    np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9)
+    np.testing.assert_allclose(jh @ dq, 0.0, atol=1e-10)
+    # The conflicting pair is met in the mean, the other tasks exactly.
+    achieved = task @ dq
+    assert achieved[2] == pytest.approx(0.5 * (err[2] + err[7]), abs=1e-9)
+    others = np.delete(np.arange(11), [2, 7])
+    np.testing.assert_allclose(achieved[others], err[others], atol=1e-9)
+
+
+def test_projected_ik_without_any_task_motion_is_zero():
+    z = nb.nullspace_basis_nb(np.eye(3, 6))
+    task = np.zeros((2, 6))
+    task[:, :3] = 1.0  # acts only on frozen dofs
+    dq, qdot, rank, sigma_min = nb.projected_ik_nb(task, z, np.ones(2), np.ones(2), 1e-4)
+    assert rank == 0 and sigma_min == 0.0
+    assert not dq.any() and not qdot.any()
+
+
+def test_non_finite_matrices_raise_instead_of_truncating_to_zero():
+    z = nb.nullspace_basis_nb(np.eye(3, 6))
+    task = np.ones((2, 6))
+    task[1, 4] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        nb.projected_ik_nb(task, z, np.ones(2), np.ones(2), 1e-4)
+    mask = np.zeros(2, dtype=np.bool_)
+    with pytest.raises(ValueError, match="non-finite"):
+        nb.gravity_feedforward_nb(np.full((6, 3), np.inf), np.array([0, 1], dtype=np.int64),
+                                  np.ones(6), mask, 1e-6)
+
+
+def test_projected_ik_rejects_mismatched_shapes():
+    z = nb.nullspace_basis_nb(np.eye(3, 6))
+    with pytest.raises(ValueError, match="disagree"):
+        nb.projected_ik_nb(np.ones((2, 5)), z, np.ones(2), np.ones(2), 1e-4)
+    with pytest.raises(ValueError, match="disagree"):
+        nb.projected_ik_nb(np.ones((2, 6)), z, np.ones(3), np.ones(2), 1e-4)
+
+
+@pytest.mark.parametrize(("m", "n"), FF_SHAPES)
+def test_gravity_feedforward_matches_lstsq(m, n):
+    rng = np.random.default_rng(m + n)
+    nu = min(10, n - m - 1)
+    z = nb.nullspace_basis_nb(rng.normal(size=(m, n)))
+    dofs, bias = _motor_dofs(rng, n, nu), rng.normal(size=n)
+    passive = np.zeros(nu, dtype=np.bool_)
+    passive[nu // 2] = True
+    for mask in (np.zeros(nu, dtype=np.bool_), passive):
+        tau = nb.gravity_feedforward_nb(z, dofs, bias, mask, 1e-6)
+        np.testing.assert_allclose(tau, gravity_feedforward(z, dofs, bias, mask, 1e-6),
+                                   atol=1e-9)
+    assert tau[nu // 2] == 0.0
+
+
+def test_gravity_feedforward_recovers_balancing_torques():
+    # Bias built from known motor torques plus constraint forces J_hᵀ λ.
+    rng = np.random.default_rng(6)
+    n, dofs = 32, _motor_dofs(rng, 32, 10)
+    jh = rng.normal(size=(20, n))
+    tau_true = rng.normal(size=10)
+    bias = np.zeros(n)
+    bias[dofs] = tau_true
+    bias += jh.T @ rng.normal(size=20)
+    mask = np.zeros(10, dtype=np.bool_)
+    np.testing.assert_allclose(
+        nb.gravity_feedforward_nb(nb.nullspace_basis_nb(jh), dofs, bias, mask, 1e-6), tau_true,
+        atol=1e-9)
+
+
+@pytest.mark.parametrize(("rcond", "kept"), [(1e-6, 9), (1e-3, 8), (1e-10, 10)])
+def test_gravity_feedforward_truncates_like_lstsq(rcond, kept):
+    # Z[motor_dofs]ᵀ with a ~1e-9 internal mode (double support) and one at 1e-4.
+    rng = np.random.default_rng(7)
+    n, nu, r = 32, 10, 12
+    dofs = _motor_dofs(rng, n, nu)
+    sigma = np.array([3.0, 2.0, 1.5, 1.0, 0.8, 0.5, 0.3, 0.1, 1e-4, 1e-9])
+    basis = rng.normal(size=(n, r))
+    basis[dofs] = _with_singular_values(rng, r, nu, sigma).T
+    bias = rng.normal(size=n)
+    mask = np.zeros(nu, dtype=np.bool_)
+    tau = nb.gravity_feedforward_nb(basis, dofs, bias, mask, rcond)
+    ref = gravity_feedforward(basis, dofs, bias, mask, rcond)
+    assert int(np.sum(sigma > rcond * sigma[0])) == kept
+    # Keeping the 1e-9 mode amplifies rounding by 1e9: compare relative to that scale there.
+    scale = 1.0 if kept < 10 else 1e-9 / np.finfo(float).eps
+    np.testing.assert_allclose(tau, ref, atol=1e-9 * scale * max(1.0, np.abs(ref).max()))
+
+
+def test_gravity_feedforward_rejects_bad_indices_and_shapes():
+    z = nb.nullspace_basis_nb(np.eye(3, 8))
+    mask = np.zeros(2, dtype=np.bool_)
+    with pytest.raises(ValueError, match="out of range"):
+        nb.gravity_feedforward_nb(z, np.array([1, 8], dtype=np.int64), np.ones(8), mask, 1e-6)
+    with pytest.raises(ValueError, match="disagree"):
+        nb.gravity_feedforward_nb(z, np.array([1, 2], dtype=np.int64), np.ones(8),
+                                  np.zeros(3, dtype=np.bool_), 1e-6)
+
+
+@pytest.mark.parametrize(("m", "p", "n"), [(19, 1, 32), (14, 6, 32), (19, 3, 38), (2, 2, 7)])
+def test_nullspace_reduce_spans_null_of_stacked_rows(m, p, n):
+    rng = np.random.default_rng(m + p + n)
+    jh, rows = rng.normal(size=(m, n)), rng.normal(size=(p, n))
+    reduced = nb.nullspace_reduce_nb(nb.nullspace_basis_nb(jh), rows)
+    assert reduced.shape == (n, n - m - p)
+    np.testing.assert_allclose(np.vstack((jh, rows)) @ reduced, 0.0, atol=1e-12)
+    np.testing.assert_allclose(reduced.T @ reduced, np.eye(n - m - p), atol=1e-12)
+    # Same projector as a fresh QR of the stack: the same subspace, not just a subspace of it.
+    direct = nullspace_basis(np.vstack((jh, rows)))
+    np.testing.assert_allclose(reduced @ reduced.T, direct @ direct.T, atol=1e-12)
+
+
+def test_nullspace_reduce_rejects_mismatched_rows():
+    with pytest.raises(ValueError, match="disagree"):
+        nb.nullspace_reduce_nb(nb.nullspace_basis_nb(np.eye(2, 6)), np.ones((1, 5)))
+
+
+def _tick_inputs(rng: np.random.Generator, m_ik: int, k: int, ff_rows: int) -> dict:
+    n, nu = 32, 10
+    passive = np.zeros(nu, dtype=np.bool_)
+    passive[4] = True
+    return {
+        "jh": rng.normal(size=(m_ik, n)), "task": rng.normal(size=(k, n)),
+        "err": rng.normal(size=k), "vel": rng.normal(size=k),
+        "ff_rows": rng.normal(size=(ff_rows, n)), "dofs": _motor_dofs(rng, n, nu),
+        "bias": rng.normal(size=n), "passive": passive,
+    }
+
+
+@pytest.mark.parametrize(("m_ik", "k", "ff_rows", "extends"),
+                         [(19, 11, 1, True), (24, 6, 20, False)])
+def test_wbc_solve_matches_parts_and_reference(m_ik, k, ff_rows, extends):
+    x = _tick_inputs(np.random.default_rng(8), m_ik, k, ff_rows)
+    copies = {key: value.copy() for key, value in x.items()}
+    dq, qdot, rank, sigma_min, tau = nb.wbc_solve_nb(
+        x["jh"], x["task"], x["err"], x["vel"], 1e-4, x["ff_rows"], extends, x["dofs"],
+        x["bias"], x["passive"], 1e-6)
+    for key, value in x.items():  # inputs untouched
+        np.testing.assert_array_equal(value, copies[key])
+    # Against the separate kernels: the same operations, so equal to rounding.
+    z = nb.nullspace_basis_nb(x["jh"])
+    parts = nb.projected_ik_nb(x["task"], z, x["err"], x["vel"], 1e-4)
+    z_ff = (nb.nullspace_reduce_nb(z, x["ff_rows"]) if extends
+            else nb.nullspace_basis_nb(x["ff_rows"]))
+    tau_parts = nb.gravity_feedforward_nb(z_ff, x["dofs"], x["bias"], x["passive"], 1e-6)
+    np.testing.assert_allclose(dq, parts[0], atol=1e-13)
+    np.testing.assert_allclose(qdot, parts[1], atol=1e-13)
+    assert (rank, sigma_min) == pytest.approx(parts[2:], rel=1e-13)
+    np.testing.assert_allclose(tau, tau_parts, atol=1e-13)
+    # Against the numpy controller path (feed-forward constraints stacked and re-factorised).
+    ref = projected_ik(x["task"], nullspace_basis(x["jh"]), x["err"], x["vel"], rcond=1e-4)
+    ff_jh = np.vstack((x["jh"], x["ff_rows"])) if extends else x["ff_rows"]
+    tau_ref = gravity_feedforward(nullspace_basis(ff_jh), x["dofs"], x["bias"], x["passive"],
+                                  rcond=1e-6)
+    np.testing.assert_allclose(dq, ref.dq, atol=1e-9)
+    np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9)
+    assert rank == ref.rank
+    np.testing.assert_allclose(tau, tau_ref, atol=1e-9)
+    assert tau[4] == 0.0
