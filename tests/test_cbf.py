@@ -77,13 +77,15 @@ def test_condition_is_hddot_plus_gains_times_derivatives(x, u, c, vb, k1, k2, mo
     vb = np.array(vb) if moving else np.zeros(2)
     barrier = DiskBarrier(tuple(c), radius=0.4, margin=0.05)
     a, b, h = barrier_constraint(x, barrier, k1, k2, vb if moving else None)
-    dt = 1e-3
-    hm, h0, hp = (_relative_h(t, x, u, c, vb, 0.21) for t in (-dt, 0.0, dt))
-    h_dot = (hp - hm) / (2 * dt)
-    h_ddot = (hp - 2 * h0 + hm) / dt**2  # exact: h is a quartic in t, error O(dt²)
+    # h is a quartic in t (constant relative acceleration), so the five-point stencils below
+    # are exact up to round-off; dt = 1e-2 keeps that round-off small.
+    dt = 1e-2
+    hm2, hm, h0, hp, hp2 = (_relative_h(k * dt, x, u, c, vb, 0.21) for k in (-2, -1, 0, 1, 2))
+    h_dot = (hm2 - 8 * hm + 8 * hp - hp2) / (12 * dt)
+    h_ddot = (-hm2 + 16 * hm - 30 * h0 + 16 * hp - hp2) / (12 * dt**2)
     assert h == pytest.approx(h0, abs=1e-12)
     expected = h_ddot + (k1 + k2) * h_dot + k1 * k2 * h0
-    assert float(a @ u) - b == pytest.approx(expected, abs=1e-4)
+    assert float(a @ u) - b == pytest.approx(expected, abs=1e-6)
 
 
 def test_approaching_obstacle_tightens_the_condition():

@@ -134,7 +134,7 @@ def test_missing_runner_is_exit_1(capsys, monkeypatch):
 def test_bench_prints_key_value_lines(capsys, fake_runner):
     assert main(["bench", "--seconds", "2"]) == 0
     ((kind, scenario, kwargs),) = fake_runner
-    assert kind == "bench" and scenario.name == "flat" and kwargs == {"seconds": 2.0}
+    assert kind == "bench" and scenario.name == "flat" and kwargs == {"seconds": 2.0, "repeats": 3}
     lines = capsys.readouterr().out.splitlines()
     assert lines == ["rtf_stack: 4.5", "rtf_raw: 18", "ratio: 0.25", "steps: 100"]
 

@@ -74,6 +74,16 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, got {text!r}")
+    return value
+
+
 def _positive_seconds(text: str) -> float:
     try:
         value = float(text)
@@ -199,7 +209,7 @@ def _cmd_scenario_show(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     scenario: Scenario = load_scenario(args.scenario, args.set)
     runner = _runner()
-    result = _call_stack(runner.bench, scenario, seconds=args.seconds)
+    result = _call_stack(runner.bench, scenario, seconds=args.seconds, repeats=args.repeats)
     first = [key for key in ("rtf_stack", "rtf_raw", "ratio") if key in result]
     for key in first + [key for key in result if key not in first]:
         value = result[key]
@@ -239,6 +249,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     _add_scenario_arguments(parser, optional=True)
     parser.add_argument("--seconds", type=_positive_seconds, default=DEFAULT_BENCH_SECONDS,
                         help=f"simulated seconds to time (default: {DEFAULT_BENCH_SECONDS:g})")
+    parser.add_argument("--repeats", type=_positive_int, default=3,
+                        help="stack/raw measurement pairs; medians are reported (default: 3)")
     parser.set_defaults(handler=_cmd_bench)
 
 

@@ -25,6 +25,7 @@ dropped because the stance-foot pitch is already fixed by the contact rows of th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -96,6 +97,14 @@ class WalkingController:
         self.kin = CassieKinematics(self.model, self.index)
         self.goal = np.asarray(goal, float)
         self.heading = float(heading)
+        self._heading_cos, self._heading_sin = math.cos(self.heading), math.sin(self.heading)
+        # Desired orientations for the fixed heading: pelvis level, each foot flat and turned
+        # with the heading from its home orientation.
+        self._pelvis_quat_des = yaw_quat(self.heading)
+        self._foot_quat_des = np.zeros((2, 4))
+        for leg in range(2):
+            mujoco.mju_mulQuat(self._foot_quat_des[leg], self._pelvis_quat_des,
+                               self.kin.foot_home_quat[leg])
         hc = config.hlip
         self.hlip = HlipModel(hc.z0, hc.t_ssp, hc.t_dsp)
         self.gain = lqr_gain(self.hlip, q=hc.lqr_q, r=hc.lqr_r)
@@ -134,6 +143,8 @@ class WalkingController:
         self.tau = np.zeros(nu)
         nv = self.model.nv
         self._task_single = np.zeros((11, nv))
+        self._error_single = np.zeros(11)
+        self._velocity_single = np.zeros(11)
         self._constraints_single = np.zeros((19, nv))
         self.saturated = False
         self._t_plan = 0.0
@@ -216,7 +227,7 @@ class WalkingController:
 
     def _pelvis_rows(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Pelvis orientation rows and their damped error e + T_d (0 − ω) (world frame)."""
-        err = quat_error(yaw_quat(self.heading), data.qpos[3:7])
+        err = quat_error(self._pelvis_quat_des, data.qpos[3:7])
         omega = self.kin.pelvis_jac_rot @ data.qvel
         return self.kin.pelvis_jac_rot, err - self.config.task.pelvis_damping_time * omega
 
@@ -304,12 +315,9 @@ class WalkingController:
         phase = gait.step_time / hc.t_ssp
         touching = self._touching(data, swing)
         self._swing_lifted |= not touching
-        # A touch ends the step early only once the swing foot has left the floor: right after
-        # lift-off (and at the start of the first, half-length step) it is still down.
-        # The step ends at touchdown of the swing foot, not by the clock alone: a switch while
-        # the landing foot is still in the air leaves the robot on the leg that must lift off.
-        # Past the nominal duration the foot keeps descending until it touches, up to
-        # ``late_touchdown_phase``.
+        # The step ends at touchdown of the swing foot once past ``early_touchdown_phase`` (a
+        # touch right after lift-off, or at the start of the first, half-length step, is the
+        # foot still being down), or at ``late_touchdown_phase`` without one.
         swing_cfg = self.config.swing
         if phase >= swing_cfg.late_touchdown_phase or (
                 self._swing_lifted and touching and phase > swing_cfg.early_touchdown_phase):
@@ -317,57 +325,65 @@ class WalkingController:
             swing = 1 - gait.stance
             phase = gait.step_time / hc.t_ssp
         stance = gait.stance
-        # H-LIP state per plane in the heading frame, predicted to the end of the step. With the
-        # stance toe passive the ground force passes through the ankle: that is the pivot.
-        pivot = kin.ankle_pos[stance][:2]
-        p = self._to_local(kin.com[:2] - pivot)
-        v = self._to_local(com_vel[:2])
+        # H-LIP state per plane in the heading frame (scalar math: this runs at the planner
+        # rate), predicted in closed form to the end of the step. With the stance toe passive
+        # the ground force passes through the ankle: that is the pivot.
+        c, s = self._heading_cos, self._heading_sin
+        pivot_x, pivot_y = kin.ankle_pos[stance, 0], kin.ankle_pos[stance, 1]
+        dx, dy = kin.com[0] - pivot_x, kin.com[1] - pivot_y
+        p_x, p_y = c * dx + s * dy, -s * dx + c * dy
+        v_x, v_y = c * com_vel[0] + s * com_vel[1], -s * com_vel[0] + c * com_vel[1]
+        lam = self.hlip.lam
         time_left = max(hc.t_ssp - gait.step_time, 0.0)
-        p_pre, v_pre = lip_flow(p, v, time_left, self.hlip.lam)
-        pelvis_xy = data.qpos[0:2]
-        self.desired_velocity = self.navigator.desired_velocity(data.time, pelvis_xy,
+        ch, sh = math.cosh(lam * time_left), math.sinh(lam * time_left)
+        p_pre_x, v_pre_x = p_x * ch + v_x * sh / lam, p_x * lam * sh + v_x * ch
+        p_pre_y, v_pre_y = p_y * ch + v_y * sh / lam, p_y * lam * sh + v_y * ch
+        self.desired_velocity = self.navigator.desired_velocity(data.time, data.qpos[0:2],
                                                                 self.heading)
-        orbit_velocity = self.desired_velocity + gait.velocity_integral
-        x_star = orbit_velocity[0] * self._p1_unit
-        u_x = orbit_velocity[0] * self.hlip.step_period
-        x_a = orbit_velocity[1] * self._p2_velocity[0] + hc.step_width * self._p2_width[0]
-        x_b = orbit_velocity[1] * self._p2_velocity[1] + hc.step_width * self._p2_width[1]
-        u_a = orbit_velocity[1] * self.hlip.step_period + hc.step_width
-        u_b = orbit_velocity[1] * self.hlip.step_period - hc.step_width
-        # Left swing (right stance) takes step u_a after the pre-impact state x_a.
-        x_lat, u_lat = (x_a, u_a) if swing == LEFT else (x_b, u_b)
-        k = self.gain
-        step_x = u_x + k[0] * (p_pre[0] - x_star[0]) + k[1] * (v_pre[0] - x_star[1])
-        step_y = u_lat + k[0] * (p_pre[1] - x_lat[0]) + k[1] * (v_pre[1] - x_lat[1])
-        step_x = float(np.clip(step_x, -hc.step_x_max, hc.step_x_max))
+        vel_x = float(self.desired_velocity[0] + gait.velocity_integral[0])
+        vel_y = float(self.desired_velocity[1] + gait.velocity_integral[1])
+        # Target orbits (linear in velocity and width, tabulated in __init__). Left swing
+        # (right stance) takes step u_a after the pre-impact state x_a, the right swing u_b.
+        period, width = self.hlip.step_period, hc.step_width
+        x_star = vel_x * self._p1_unit
+        side = 0 if swing == LEFT else 1
+        x_lat = vel_y * self._p2_velocity[side] + width * self._p2_width[side]
+        u_lat = vel_y * period + (width if swing == LEFT else -width)
+        k0, k1 = self.gain
+        step_x = vel_x * period + k0 * (p_pre_x - x_star[0]) + k1 * (v_pre_x - x_star[1])
+        step_y = u_lat + k0 * (p_pre_y - x_lat[0]) + k1 * (v_pre_y - x_lat[1])
+        step_x = min(max(step_x, -hc.step_x_max), hc.step_x_max)
         if swing == LEFT:
-            step_y = float(np.clip(step_y, hc.step_y_min, hc.step_y_max))
+            step_y = min(max(step_y, hc.step_y_min), hc.step_y_max)
         else:
-            step_y = float(np.clip(step_y, -hc.step_y_max, -hc.step_y_min))
-        target = (pivot + self._to_world(np.array([step_x, step_y]) + kin.ankle_to_centre[swing]))
+            step_y = min(max(step_y, -hc.step_y_max), -hc.step_y_min)
+        # Landing point of the ankle, tracked at the foot centre.
+        off_x = step_x + kin.ankle_to_centre[swing, 0]
+        off_y = step_y + kin.ankle_to_centre[swing, 1]
+        target = np.array([pivot_x + c * off_x - s * off_y, pivot_y + s * off_x + c * off_y])
         gait.swing_target = target
         foot_des, foot_vel_des = self._swing.evaluate(target, phase, hc.t_ssp)
-        # Tasks.
-        pelvis_jac, pelvis_err = self._pelvis_rows(data)
-        com_err = np.array([0.0, 0.0, FLOOR_HEIGHT + hc.z0 - kin.com[2]
-                            - self.config.task.com_height_damping_time * com_vel[2]])
-        pelvis_vel_xy = kin.pelvis_jac_pos[:2] @ data.qvel
-        com_vel_des = np.array([pelvis_vel_xy[0], pelvis_vel_xy[1], 0.0])
+        # Tasks, filled in place. Rows: pelvis x, y held where they are (0-1, zero error and
+        # the measured velocity), COM height (2), pelvis orientation (3-5), swing-foot position
+        # (6-8), swing-foot yaw and pitch (9-10).
+        task_jac, error, velocity = self._task_single, self._error_single, self._velocity_single
+        pelvis_jac, error[3:6] = self._pelvis_rows(data)
+        error[0:2] = 0.0
+        error[2] = (FLOOR_HEIGHT + hc.z0 - kin.com[2]
+                    - self.config.task.com_height_damping_time * com_vel[2])
+        error[6:9] = foot_des - kin.rigid_foot_pos[swing]
         foot_axes = kin.foot_orientation_rows(swing)
-        foot_q_des = np.zeros(4)
-        mujoco.mju_mulQuat(foot_q_des, yaw_quat(self.heading), kin.foot_home_quat[swing])
-        foot_rot_err = foot_axes @ quat_error(foot_q_des, kin.rigid_foot_quat[swing])
-        # Pelvis x, y held where they are (rows 0-1) and COM height (row 2); the matrices are
-        # filled in place (this runs at the planner rate).
-        task_jac = self._task_single
+        error[9:11] = foot_axes @ quat_error(self._foot_quat_des[swing],
+                                             kin.rigid_foot_quat[swing])
+        velocity[0:2] = kin.pelvis_jac_pos[:2] @ data.qvel
+        velocity[2:6] = 0.0
+        velocity[6:9] = foot_vel_des
+        velocity[9:11] = 0.0
         task_jac[0:2] = kin.pelvis_jac_pos[:2]
         task_jac[2] = kin.com_jac[2]
         task_jac[3:6] = pelvis_jac
         task_jac[6:9] = kin.foot_jac_pos[swing]
         np.dot(foot_axes, kin.foot_jac_rot[swing], out=task_jac[9:11])
-        error = np.concatenate((com_err, pelvis_err, foot_des - kin.rigid_foot_pos[swing],
-                                foot_rot_err))
-        velocity = np.concatenate((com_vel_des, np.zeros(3), foot_vel_des, np.zeros(2)))
         constraints = self._constraints_single
         constraints[0:10] = kin.loop_jac
         constraints[10:14] = kin.spring_jac

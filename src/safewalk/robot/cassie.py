@@ -159,9 +159,9 @@ class RigidLegMap:
                     raise RuntimeError(f"rigid tarsus map did not converge at knee {self.knee[i]}")
                 self.tarsus[i] = data.qpos[leg.tarsus_qpos]
 
-    def __call__(self, knee: float) -> float:
-        """Rigid tarsus angle [rad] for a knee angle [rad]."""
-        return float(np.interp(knee, self.knee, self.tarsus))
+    def __call__(self, knee: float | np.ndarray) -> float | np.ndarray:
+        """Rigid tarsus angle(s) [rad] for knee angle(s) [rad] (linear interpolation)."""
+        return np.interp(knee, self.knee, self.tarsus)
 
 
 def _connect_residual(

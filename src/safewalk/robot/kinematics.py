@@ -81,6 +81,17 @@ class CassieKinematics:
         if mujoco.mj_isSparse(model):
             raise RuntimeError("CassieKinematics needs a dense constraint Jacobian")
         self._n_connect_rows = 3 * model.neq
+        legs = index.legs
+        self._foot_bodies = np.array([leg.foot_body for leg in legs])
+        self._foot_joints = np.array([leg.foot_joint_id for leg in legs])
+        self._foot_geoms = np.array([leg.foot_geom for leg in legs])
+        self._spring_qpos = np.concatenate([leg.spring_qpos for leg in legs])
+        self._tarsus_qpos = np.array([leg.tarsus_qpos for leg in legs])
+        self._knee_qpos = np.array([leg.knee_qpos for leg in legs])
+        # loop_jac layout per leg k: rows 5k..5k+2 achilles, 5k+3..5k+4 plantar (projected).
+        self._achilles_dest = np.concatenate([5 * k + np.arange(3) for k in range(2)])
+        self._achilles_src = np.concatenate([3 * leg.achilles_eq + np.arange(3) for leg in legs])
+        self._plantar_src = [3 * leg.plantar_eq + np.arange(3) for leg in legs]
         # Home orientation of each foot: the desired foot frame is this rotated by the heading.
         home = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, home, index.home_key)
@@ -93,47 +104,47 @@ class CassieKinematics:
              - home.xanchor[leg.foot_joint_id])[:2] for leg in index.legs])
 
     def update(self, data: mujoco.MjData) -> None:
-        """Recompute every task value and Jacobian from ``data`` (after ``mj_step1``)."""
+        """Recompute every task value and Jacobian from ``data`` (after ``mj_step1``).
+
+        Written with index arrays over both legs at once: this runs at the planner rate and
+        Python overhead per numpy call dominates the arithmetic.
+        """
         m, idx = self.model, self.index
-        efc = data.efc_J[:self._n_connect_rows * self.nv].reshape(self._n_connect_rows, self.nv)
         mujoco.mj_jacSubtreeCom(m, data, self.com_jac, idx.pelvis_body)
         self.com[:] = data.subtree_com[idx.pelvis_body]
         mujoco.mj_jacBody(m, data, self.pelvis_jac_pos, self.pelvis_jac_rot, idx.pelvis_body)
-        row = 0
-        for k, leg in enumerate(idx.legs):
-            body = leg.foot_body
-            xmat = data.xmat[body].reshape(3, 3)
-            self.foot_pos[k] = data.xpos[body] + xmat @ FOOT_CENTRE_LOCAL
-            self.foot_quat[k] = data.xquat[body]
-            self.ankle_pos[k] = data.xanchor[leg.foot_joint_id]
+        feet = self._foot_bodies
+        self.foot_pos[:] = data.xpos[feet] + data.xmat[feet].reshape(2, 3, 3) @ FOOT_CENTRE_LOCAL
+        self.foot_quat[:] = data.xquat[feet]
+        self.ankle_pos[:] = data.xanchor[self._foot_joints]
+        for k in range(2):
             mujoco.mj_jac(m, data, self.foot_jac_pos[k], self.foot_jac_rot[k],
-                          self.foot_pos[k], body)
-            axis = data.geom_xmat[leg.foot_geom].reshape(3, 3)[:, 2]
-            norm = math.hypot(axis[0], axis[1])
-            self.foot_line[k] = (axis[0] / norm, axis[1] / norm, 0.0)
-            # Loop-closure rows straight from MuJoCo's constraint Jacobian (equality rows come
-            # first in efc_J, three per connect, in model order). Achilles loop: all three
-            # rows. Plantar four-bar: the row along the foot-joint axis is (nearly) redundant,
-            # so keep the two rows orthogonal to that axis.
-            self.loop_jac[row:row + 3] = efc[3 * leg.achilles_eq:3 * leg.achilles_eq + 3]
-            basis = _orthonormal_complement(data.xaxis[leg.foot_joint_id])
-            self.loop_jac[row + 3:row + 5] = basis @ efc[3 * leg.plantar_eq:3 * leg.plantar_eq + 3]
-            row += 5
+                          self.foot_pos[k], feet[k])
+        axes = data.geom_xmat[self._foot_geoms][:, 2::3]  # capsule axes (third column), (2, 3)
+        self.foot_line[:, :2] = axes[:, :2] / np.hypot(axes[:, 0], axes[:, 1])[:, None]
+        # Loop-closure rows straight from MuJoCo's constraint Jacobian (equality rows come first
+        # in efc_J, three per connect, in model order). Achilles loop: all three rows. Plantar
+        # four-bar: the row along the foot-joint axis is (nearly) redundant, so keep the two
+        # rows orthogonal to that axis.
+        efc = data.efc_J[:self._n_connect_rows * self.nv].reshape(self._n_connect_rows, self.nv)
+        self.loop_jac[self._achilles_dest] = efc[self._achilles_src]
+        foot_axes = data.xaxis[self._foot_joints]
+        for k in range(2):
+            self.loop_jac[5 * k + 3:5 * k + 5] = (_orthonormal_complement(foot_axes[k])
+                                                  @ efc[self._plantar_src[k]])
         self._rigid_feet(data)
 
     def _rigid_feet(self, data: mujoco.MjData) -> None:
         """Foot poses with each leg's springs at zero (tarsus from the rigid knee map)."""
         rigid = self._rigid
         rigid.qpos[:] = data.qpos
-        for leg in self.index.legs:
-            rigid.qpos[leg.spring_qpos] = 0.0
-            rigid.qpos[leg.tarsus_qpos] = self.rigid_map(data.qpos[leg.knee_qpos])
+        rigid.qpos[self._spring_qpos] = 0.0
+        rigid.qpos[self._tarsus_qpos] = self.rigid_map(data.qpos[self._knee_qpos])
         mujoco.mj_kinematics(self.model, rigid)
-        for k, leg in enumerate(self.index.legs):
-            body = leg.foot_body
-            xmat = rigid.xmat[body].reshape(3, 3)
-            self.rigid_foot_pos[k] = rigid.xpos[body] + xmat @ FOOT_CENTRE_LOCAL
-            self.rigid_foot_quat[k] = rigid.xquat[body]
+        feet = self._foot_bodies
+        self.rigid_foot_pos[:] = (rigid.xpos[feet]
+                                  + rigid.xmat[feet].reshape(2, 3, 3) @ FOOT_CENTRE_LOCAL)
+        self.rigid_foot_quat[:] = rigid.xquat[feet]
 
     def foot_contact_rows(self, leg: int, full: bool) -> np.ndarray:
         """Stance-foot constraint rows.
