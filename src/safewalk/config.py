@@ -31,11 +31,11 @@ class HlipConfig:
         step_x_max: Bound on the sagittal step length |u_x| [m].
         step_y_min: Smallest outward lateral step (leg-collision clamp) [m].
         step_y_max: Largest outward lateral step [m].
-        velocity_integral_gain: Per-step integral gain on the sagittal velocity error, added
-            to the orbit velocity (DESIGN.md 4d) [-].
-        lateral_velocity_integral_gain: The same on the lateral velocity, averaged over two
-            steps (one P2 period) [-].
-        velocity_integral_max: Clamp on that integral term [m/s].
+        speed_gain_rate: Per-step adaptation rate of the sagittal speed gain g, on the relative
+            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d (DESIGN.md 4d) [-].
+        lateral_speed_gain_rate: The same for the lateral speed, averaged over two steps [-].
+        speed_gain_max: Clamp on |g| [-].
+        speed_gain_min_command: Smallest |v_d| at which g adapts [m/s].
     """
 
     z0: float = 0.85
@@ -47,9 +47,10 @@ class HlipConfig:
     step_x_max: float = 0.6
     step_y_min: float = 0.10
     step_y_max: float = 0.60
-    velocity_integral_gain: float = 0.25
-    lateral_velocity_integral_gain: float = 0.0
-    velocity_integral_max: float = 0.3
+    speed_gain_rate: float = 0.25
+    lateral_speed_gain_rate: float = 0.0
+    speed_gain_max: float = 0.5
+    speed_gain_min_command: float = 0.1
 
     def __post_init__(self) -> None:
         _check_positive("hlip", z0=self.z0, t_ssp=self.t_ssp, step_width=self.step_width,
@@ -178,6 +179,39 @@ class RatesConfig:
 
 
 @dataclass(frozen=True)
+class ProbeConfig:
+    """Probing of unknown boxes (``safewalk.estimation.probe``).
+
+    Attributes:
+        enabled: Kick each box once before heading to the goal (the estimation methods).
+        standoff: Distance from the near face to the kicking foot's centre at the standoff [m].
+        kick_depth: How far past the near face the kick aims the foot centre [m].
+        kick_apex_height: Swing-curve height parameter of the kicking step (lower than a
+            normal step, so the foot meets the face low) [m].
+        position_tolerance: Standoff position error at which the robot counts as there [m].
+        dwell_steps: Steps to spend at the standoff before kicking (the gait settles) [-].
+        settle_steps: Steps in place after the kick while the box comes to rest [-].
+        foot_offset: Lateral offset of a foot from the pelvis in the nominal gait [m].
+    """
+
+    enabled: bool = False
+    standoff: float = 0.12
+    kick_depth: float = 0.12
+    kick_apex_height: float = 0.12
+    position_tolerance: float = 0.05
+    dwell_steps: int = 4
+    settle_steps: int = 4
+    foot_offset: float = 0.135
+
+    def __post_init__(self) -> None:
+        _check_positive("probe", standoff=self.standoff, kick_depth=self.kick_depth,
+                        kick_apex_height=self.kick_apex_height,
+                        position_tolerance=self.position_tolerance)
+        if self.dwell_steps < 0 or self.settle_steps < 0:
+            raise ValueError("controller.probe.dwell_steps and settle_steps must be >= 0")
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """All controller parameters (the scenario's ``[controller]`` table)."""
 
@@ -187,3 +221,4 @@ class ControllerConfig:
     task: TaskConfig = field(default_factory=TaskConfig)
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     rates: RatesConfig = field(default_factory=RatesConfig)
+    probe: ProbeConfig = field(default_factory=ProbeConfig)

@@ -26,12 +26,14 @@ dropped because the stance-foot pitch is already fixed by the contact rows of th
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from safewalk.config import ControllerConfig
+from safewalk.estimation.probe import ProbePlanner, ProbeTarget
 from safewalk.gait.hlip import HlipModel, lip_flow, lqr_gain, p1_orbit, p2_orbit
 from safewalk.gait.swing import SwingTrajectory
 from safewalk.navigation import Navigator
@@ -41,6 +43,22 @@ from safewalk.wbc.kernels import joint_pd_nb, wbc_solve_nb
 from safewalk.world.scene import Scene
 
 LEFT, RIGHT = 0, 1
+
+
+@dataclass(frozen=True)
+class BoxView:
+    """What the controller perceives of the boxes (positions and geometry, never mass).
+
+    Attributes:
+        positions: Box centres, world (n, 3) [m].
+        half_depths: Half extent of each box footprint along the heading (n,) [m].
+    """
+
+    positions: np.ndarray
+    half_depths: np.ndarray
+
+
+BoxSource = Callable[[mujoco.MjData], BoxView]
 # Height of the (flat) floor [m]: a fact of the world, not of a foot that may not have landed.
 FLOOR_HEIGHT = 0.0
 # Duration of the initial double-support COM shift [s] (DESIGN.md 4b item 5).
@@ -65,7 +83,7 @@ class GaitState:
         step_count: Number of completed steps.
         swing_target: Current landing target of the swing foot, world x, y [m].
         last_step: Last realised step (x, y) in the heading frame [m].
-        velocity_integral: Per-step integral on velocity error (sagittal, lateral) [m/s].
+        speed_gain: Adapted speed gain g per axis (sagittal, lateral), v_orbit = (1 + g) v_d.
     """
 
     mode: str = "shift"
@@ -74,7 +92,7 @@ class GaitState:
     step_count: int = 0
     swing_target: np.ndarray | None = None
     last_step: np.ndarray | None = None
-    velocity_integral: np.ndarray | None = None
+    speed_gain: np.ndarray | None = None
 
 
 class WalkingController:
@@ -86,10 +104,13 @@ class WalkingController:
         goal: Goal x, y [m].
         heading: Desired heading [rad] (the start yaw: the robot walks in any direction
             without turning).
+        probe: Optional probing behaviour (kick each box once before heading to the goal).
+        box_observer: Perception of the boxes (positions and sizes), needed with ``probe``.
     """
 
     def __init__(self, scene: Scene, config: ControllerConfig, goal: np.ndarray,
-                 heading: float = 0.0) -> None:
+                 heading: float = 0.0, probe: ProbePlanner | None = None,
+                 box_observer: BoxSource | None = None) -> None:
         self.scene = scene
         self.model = scene.model
         self.index = scene.index
@@ -120,8 +141,7 @@ class WalkingController:
         if abs(1.0 / self.sim_dt - config.rates.pd_hz) > 1e-6 * config.rates.pd_hz:
             raise ValueError("controller.rates.pd_hz must equal 1 / simulation timestep")
         self.planner_dt = self.planner_every * self.sim_dt
-        self._integral_gains = np.array([hc.velocity_integral_gain,
-                                         hc.lateral_velocity_integral_gain])
+        self._speed_gain_rates = np.array([hc.speed_gain_rate, hc.lateral_speed_gain_rate])
         g = config.gains
         leg_gains = {
             "stance": (np.array(g.stance_kp), np.array(g.stance_kd)),
@@ -161,12 +181,19 @@ class WalkingController:
         self._shift_to = np.zeros(3)
         self.desired_velocity = np.zeros(2)
         self.ik_rank = 0
+        if probe is not None and box_observer is None:
+            raise ValueError("probing needs a box observer")
+        self.probe = probe
+        self.box_observer = box_observer
+        self.probe_target: ProbeTarget | None = None
+        self._kick_step: int | None = None  # step count of the swing that is the kick
+        self._probe_steps_seen = 0
 
     # ------------------------------------------------------------------ public API
     def reset(self, data: mujoco.MjData) -> None:
         """Initialise the gait from the current (standing, double-support) state."""
         self._tick = 0
-        self.gait = GaitState(velocity_integral=np.zeros(2), last_step=np.zeros(2))
+        self.gait = GaitState(speed_gain=np.zeros(2), last_step=np.zeros(2))
         self.kin.update(data)
         pelvis = data.qpos[0:2].copy()
         self.navigator = Navigator(pelvis, self.goal, self.config.navigation,
@@ -264,11 +291,32 @@ class WalkingController:
         gait.step_time = 0.5 * self.hlip.t_ssp
         self._start_swing(data, com_xy)
 
+    def _navigate(self, data: mujoco.MjData) -> np.ndarray:
+        """Desired velocity: toward the probing standoff while probing, else the goal."""
+        pelvis = data.qpos[0:2]
+        if self.probe is None or self.probe.done:
+            return self.navigator.desired_velocity(data.time, pelvis, self.heading)
+        boxes = self.box_observer(data)
+        stepped = self.gait.step_count != self._probe_steps_seen
+        self._probe_steps_seen = self.gait.step_count
+        target = self.probe.update(pelvis, boxes.positions, boxes.half_depths, stepped)
+        self.probe_target = target
+        if target.phase == "done":
+            self.navigator.restart(data.time, pelvis)
+            return self.navigator.desired_velocity(data.time, pelvis, self.heading)
+        return self.navigator.velocity_toward(data.time, pelvis, self.heading, target.standoff)
+
     def _start_swing(self, data: mujoco.MjData, com_xy: np.ndarray) -> None:
         swing = 1 - self.gait.stance
+        target = self.probe_target
+        kick = (target is not None and target.kick_leg == swing and self._kick_step is None
+                and self.gait.mode == "walk" and self.gait.step_time == 0.0)
+        if kick:
+            self._kick_step = self.gait.step_count
         self._swing = SwingTrajectory(
             start=self.kin.rigid_foot_pos[swing].copy(),
-            apex_height=self.config.swing.apex_height,
+            apex_height=(self.config.probe.kick_apex_height if kick
+                         else self.config.swing.apex_height),
             strike_depth=self.config.swing.strike_depth,
             ground_z=FLOOR_HEIGHT + FOOT_RADIUS,
         )
@@ -283,10 +331,12 @@ class WalkingController:
         new_stance = 1 - old_stance
         step_world = kin.ankle_pos[new_stance][:2] - kin.ankle_pos[old_stance][:2]
         gait.last_step = self._to_local(step_world)
-        # Per-step integral of the velocity error on the orbit velocity (DESIGN.md 4d): the
-        # H-LIP pivot is not the foot centre, which biases the realised speed like a wrong gain.
-        # The lateral COM sways by about a step width every step, so its average velocity is
-        # taken over the last two steps (one P2 period).
+        # Per-step adaptation of a speed gain g on the orbit velocity, v_orbit = (1 + g) v_d
+        # (DESIGN.md 4d): the H-LIP pivot is not where the model puts it, which biases the
+        # realised speed like a wrong gain. A gain, unlike an additive integral, cannot keep the
+        # robot creeping once the command is zero (it would walk into a box at a standoff).
+        # It adapts only while the command is large enough to measure a ratio. The lateral COM
+        # sways by about a step width every step, so its mean velocity is taken over two steps.
         duration = data.time - self._step_start_time
         if duration > 0.5 * self.hlip.t_ssp:
             com_xy = kin.com[:2].copy()
@@ -294,15 +344,20 @@ class WalkingController:
             if self._prev_step_start_com is not None:
                 two_step = data.time - self._prev_step_start_time
                 realised[1] = self._to_local(com_xy - self._prev_step_start_com)[1] / two_step
-            else:
-                realised[1] = self.desired_velocity[1]
             hc = self.config.hlip
-            gait.velocity_integral = np.clip(
-                gait.velocity_integral + self._integral_gains
-                * (self.desired_velocity - realised),
-                -hc.velocity_integral_max, hc.velocity_integral_max)
+            command = self.desired_velocity
+            measurable = np.abs(command) >= hc.speed_gain_min_command
+            if self._prev_step_start_com is None:
+                measurable[1] = False
+            ratio_error = np.where(measurable, (command - realised)
+                                   / np.where(measurable, command, 1.0), 0.0)
+            gait.speed_gain = np.clip(gait.speed_gain + self._speed_gain_rates * ratio_error,
+                                      -hc.speed_gain_max, hc.speed_gain_max)
         self._prev_step_start_com = self._step_start_com
         self._prev_step_start_time = self._step_start_time
+        if self._kick_step is not None and self._kick_step == gait.step_count:
+            self.probe.kick_finished()
+            self._kick_step = None
         gait.stance = new_stance
         gait.step_time = 0.0
         gait.step_count += 1
@@ -338,10 +393,9 @@ class WalkingController:
         ch, sh = math.cosh(lam * time_left), math.sinh(lam * time_left)
         p_pre_x, v_pre_x = p_x * ch + v_x * sh / lam, p_x * lam * sh + v_x * ch
         p_pre_y, v_pre_y = p_y * ch + v_y * sh / lam, p_y * lam * sh + v_y * ch
-        self.desired_velocity = self.navigator.desired_velocity(data.time, data.qpos[0:2],
-                                                                self.heading)
-        vel_x = float(self.desired_velocity[0] + gait.velocity_integral[0])
-        vel_y = float(self.desired_velocity[1] + gait.velocity_integral[1])
+        self.desired_velocity = self._navigate(data)
+        vel_x = float(self.desired_velocity[0] * (1.0 + gait.speed_gain[0]))
+        vel_y = float(self.desired_velocity[1] * (1.0 + gait.speed_gain[1]))
         # Target orbits (linear in velocity and width, tabulated in __init__). Left swing
         # (right stance) takes step u_a after the pre-impact state x_a, the right swing u_b.
         period, width = self.hlip.step_period, hc.step_width
@@ -361,6 +415,10 @@ class WalkingController:
         off_x = step_x + kin.ankle_to_centre[swing, 0]
         off_y = step_y + kin.ankle_to_centre[swing, 1]
         target = np.array([pivot_x + c * off_x - s * off_y, pivot_y + s * off_x + c * off_y])
+        if self._kick_step == gait.step_count:
+            # This swing is a probing kick: through the box's near face instead of the H-LIP
+            # landing point (the stepping law takes over again at the next step).
+            target = self.probe_target.kick_target
         gait.swing_target = target
         foot_des, foot_vel_des = self._swing.evaluate(target, phase, hc.t_ssp)
         # Tasks, filled in place. Rows: pelvis x, y held where they are (0-1, zero error and

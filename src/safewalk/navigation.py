@@ -6,6 +6,8 @@ start to the destination and v^{R,d} = K_p (p^{R,d} − p^R), with speed limits 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from safewalk.config import NavigationConfig
@@ -41,6 +43,31 @@ class Navigator:
         s = min(max((t - self.start_time) / self.duration, 0.0), 1.0)
         return self.start + (self.goal - self.start) * (3 * s * s - 2 * s * s * s)
 
+    def restart(self, t: float, position: np.ndarray) -> None:
+        """Start a new reference from ``position`` at time ``t`` (after a detour, e.g. probing).
+
+        The rate-limited command is kept, so the velocity stays continuous.
+        """
+        self.start = np.asarray(position, float).copy()
+        self.start_time = t
+        distance = float(np.linalg.norm(self.goal - self.start))
+        self.duration = max(1.5 * distance / self.config.ref_speed, 1e-6)
+
+    def velocity_toward(self, t: float, position: np.ndarray, heading: float,
+                        target: np.ndarray) -> np.ndarray:
+        """Velocity to stop at a point target, with the limits of :meth:`desired_velocity`.
+
+        v = e/|e| · min(K_p |e|, √(a |e|)), e = target − p: the braking curve √(a|e|) (half the
+        ideal √(2a|e|), since the walking robot lags its command by about a step) lets the
+        rate-limited command come to rest at the target instead of overshooting it.
+        """
+        error = np.asarray(target) - position
+        distance = float(np.linalg.norm(error))
+        if distance < 1e-9:
+            return self._limit(t, np.zeros(2), heading)
+        speed = min(self.config.kp * distance, math.sqrt(self.config.accel_max * distance))
+        return self._limit(t, error * (speed / distance), heading)
+
     def desired_velocity(self, t: float, position: np.ndarray, heading: float) -> np.ndarray:
         """v^{R,d} = K_p (p^{R,d}(t) − p), limited per axis and in rate, heading frame [m/s].
 
@@ -55,7 +82,10 @@ class Navigator:
         Returns:
             Desired velocity in the heading frame (sagittal, lateral) [m/s].
         """
-        v_world = self.config.kp * (self.reference(t) - position)
+        return self._limit(t, self.config.kp * (self.reference(t) - position), heading)
+
+    def _limit(self, t: float, v_world: np.ndarray, heading: float) -> np.ndarray:
+        """Heading-frame velocity with per-axis speed limits and the acceleration limit."""
         c, s = np.cos(heading), np.sin(heading)
         v_local = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
         v_local[0] = np.clip(v_local[0], -self.config.speed_max, self.config.speed_max)

@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 
 import safewalk
-from safewalk.controller import WalkingController
+from safewalk.controller import BoxView, WalkingController
+from safewalk.estimation.probe import ProbePlanner
 from safewalk.io import atomic_write_json, atomic_write_npz
 from safewalk.robot.kinematics import quat_yaw
 from safewalk.scenario import Scenario
@@ -76,8 +77,11 @@ class Episode:
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = self.scene.home_qpos(scenario.start, scenario.start_yaw)
         mujoco.mj_forward(self.model, self.data)
+        probe = (ProbePlanner(cfg.probe, heading=scenario.start_yaw)
+                 if cfg.probe.enabled and scenario.obstacles else None)
         self.controller = WalkingController(self.scene, cfg, np.asarray(scenario.goal),
-                                            heading=scenario.start_yaw)
+                                            heading=scenario.start_yaw, probe=probe,
+                                            box_observer=self._box_view if probe else None)
         self.metrics = EpisodeMetrics(min_h={o.name: math.inf for o in scenario.obstacles})
         self._foot_geoms = set(self.scene.index.foot_geoms.tolist())
         self._robot_geoms = set(self.scene.index.robot_geoms.tolist())
@@ -85,7 +89,19 @@ class Episode:
         self._last_step_count = 0
         self.log: dict[str, list] = {k: [] for k in (
             "t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque", "push",
-            "boxes")}
+            "boxes", "probe_box")}
+
+    def _box_view(self, data: mujoco.MjData) -> BoxView:
+        """Perceived boxes: centres and the half extent of each footprint along the heading.
+
+        The geometry (size) is what a camera sees; masses and contact forces are never passed.
+        """
+        positions = data.xpos[list(self.scene.box_bodies)].copy()
+        yaws = np.array([quat_yaw(data.xquat[b]) for b in self.scene.box_bodies])
+        rel = yaws - self.scenario.start_yaw
+        sizes = np.array([o.size[:2] for o in self.scenario.obstacles])
+        half = 0.5 * (np.abs(np.cos(rel)) * sizes[:, 0] + np.abs(np.sin(rel)) * sizes[:, 1])
+        return BoxView(positions, half)
 
     def _push_force(self, t: float) -> np.ndarray:
         force = np.zeros(3)
@@ -116,7 +132,9 @@ class Episode:
         bar = None
         if progress:
             from tqdm import tqdm
+            # disable=None: no bar when stderr is not a terminal (logs, CI, pipes).
             bar = tqdm(total=round(scenario.duration_s, 2), unit="sim s", leave=False,
+                       disable=None,
                        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
         status = "timeout"
         wall_start = time.perf_counter()
@@ -178,6 +196,8 @@ class Episode:
             log["torque"].append(ctrl.tau.copy())
             log["push"].append(push.copy())
             log["boxes"].append(np.array([d.xpos[b] for b in self.scene.box_bodies]).reshape(-1))
+            target = ctrl.probe_target
+            log["probe_box"].append(-1 if target is None or target.box is None else target.box)
 
     def _summary(self, status: str, wall: float) -> dict[str, Any]:
         d, metrics, scenario = self.data, self.metrics, self.scenario

@@ -1,0 +1,133 @@
+"""Probing unknown boxes: walk up to each box, kick its near face with the swing foot, move on.
+
+A small state machine, pure Python/numpy: it sees the boxes' perceived poses and sizes (never
+their masses) and the robot's pelvis position and heading, and tells the walking controller
+where to stand and, once there, where the kicking swing foot should go. Frames: world, z up;
+"near face" is the face of the box footprint that faces the robot's heading.
+
+Per box: ``approach`` (walk to a standoff point in front of the near face, with the kicking
+foot lined up on the face centre) → ``kick`` (the next swing of the kicking leg is retargeted
+through the face, ``kick_depth`` past it, at the swing's low height) → ``settle`` (step in place
+for ``settle_steps`` steps while the box slides to rest) → ``done``. The controller reports
+the end of the kicking swing with :meth:`ProbePlanner.kick_finished`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from safewalk.config import ProbeConfig
+
+LEFT, RIGHT = 0, 1
+
+
+@dataclass
+class ProbeTarget:
+    """What the controller should do this tick.
+
+    Attributes:
+        standoff: Pelvis position to walk to, world x, y [m] (None when probing is over).
+        kick_leg: Leg whose next swing is the kick (0 left, 1 right), or None.
+        kick_target: Foot-centre target of that kick, world x, y [m], or None.
+        box: Index of the box being probed, or None.
+        phase: ``approach``, ``kick``, ``settle`` or ``done``.
+    """
+
+    standoff: np.ndarray | None
+    kick_leg: int | None
+    kick_target: np.ndarray | None
+    box: int | None
+    phase: str
+
+
+class ProbePlanner:
+    """Visit the boxes one by one, nearest first, and kick each once.
+
+    Args:
+        config: Probing parameters.
+        heading: Robot heading [rad]; the near face is the one facing it.
+    """
+
+    def __init__(self, config: ProbeConfig, heading: float = 0.0) -> None:
+        self.config = config
+        self._c, self._s = math.cos(heading), math.sin(heading)
+        self._order: list[int] | None = None
+        self._current = 0
+        self.phase = "approach"
+        self._steps_in_phase = 0
+        self._plan: tuple[np.ndarray, int, np.ndarray] | None = None
+
+    @property
+    def done(self) -> bool:
+        """Whether every box has been probed."""
+        return self._order is not None and self._current >= len(self._order)
+
+    def _local(self, xy: np.ndarray) -> np.ndarray:
+        return np.array([self._c * xy[0] + self._s * xy[1], -self._s * xy[0] + self._c * xy[1]])
+
+    def _world(self, xy: np.ndarray) -> np.ndarray:
+        return np.array([self._c * xy[0] - self._s * xy[1], self._s * xy[0] + self._c * xy[1]])
+
+    def _plan_box(self, pelvis: np.ndarray, centre: np.ndarray,
+                  half_depth: float) -> tuple[np.ndarray, int, np.ndarray]:
+        """Standoff pelvis point, kicking leg and kick target for one box."""
+        cfg = self.config
+        rel = self._local(centre[:2] - pelvis)
+        leg = LEFT if rel[1] >= 0.0 else RIGHT
+        side = 1.0 if leg == LEFT else -1.0
+        box_local = self._local(centre[:2])
+        face = box_local[0] - half_depth
+        standoff_local = np.array([face - cfg.standoff, box_local[1] - side * cfg.foot_offset])
+        target_local = np.array([face + cfg.kick_depth, box_local[1]])
+        return self._world(standoff_local), leg, self._world(target_local)
+
+    def update(self, pelvis: np.ndarray, box_positions: np.ndarray, box_half_depths: np.ndarray,
+               step_completed: bool) -> ProbeTarget:
+        """Advance the state machine.
+
+        Args:
+            pelvis: Pelvis x, y [m].
+            box_positions: Perceived box centres (n, 2 or 3) [m].
+            box_half_depths: Half extent of each box along the heading [m].
+            step_completed: Whether a step (stance switch) happened since the last call.
+
+        Returns:
+            The current target.
+        """
+        if self._order is None:
+            distance = np.linalg.norm(box_positions[:, :2] - pelvis, axis=1)
+            self._order = [int(i) for i in np.argsort(distance)]
+        if self.done:
+            return ProbeTarget(None, None, None, None, "done")
+        box = self._order[self._current]
+        if self.phase == "approach":
+            # Re-plan while approaching (the box may have been nudged); freeze at the kick.
+            self._plan = self._plan_box(pelvis, box_positions[box], box_half_depths[box])
+        standoff, leg, target = self._plan
+        if step_completed:
+            self._steps_in_phase += 1
+        if self.phase == "approach":
+            near = np.linalg.norm(standoff - pelvis) < self.config.position_tolerance
+            if not near:
+                self._steps_in_phase = 0
+            elif self._steps_in_phase >= self.config.dwell_steps:
+                self._enter("kick")
+        elif self.phase == "settle" and self._steps_in_phase >= self.config.settle_steps:
+            self._current += 1
+            self._enter("approach")
+            return self.update(pelvis, box_positions, box_half_depths, False)
+        kick = self.phase == "kick"
+        return ProbeTarget(standoff, leg if kick else None, target if kick else None, box,
+                           self.phase)
+
+    def kick_finished(self) -> None:
+        """The controller reports that the kicking swing has landed."""
+        if self.phase == "kick":
+            self._enter("settle")
+
+    def _enter(self, phase: str) -> None:
+        self.phase = phase
+        self._steps_in_phase = 0

@@ -1,0 +1,67 @@
+import numpy as np
+import pytest
+
+from safewalk.config import ProbeConfig
+from safewalk.estimation.probe import LEFT, RIGHT, ProbePlanner
+
+BOXES = np.array([[1.0, -0.4, 0.15], [1.0, 0.4, 0.15]])
+HALF = np.array([0.15, 0.15])
+
+
+def test_visits_nearest_box_first_with_the_leg_on_its_side():
+    planner = ProbePlanner(ProbeConfig())
+    target = planner.update(np.array([0.0, -0.05]), BOXES, HALF, step_completed=False)
+    assert target.phase == "approach" and target.box == 0
+    cfg = ProbeConfig()
+    # Standoff: the right foot (pelvis − foot offset) lined up on the box centre, the foot
+    # `standoff` in front of the near face at x = 0.85.
+    np.testing.assert_allclose(target.standoff, [0.85 - cfg.standoff, -0.4 + cfg.foot_offset])
+    assert target.kick_leg is None  # no kick while approaching
+
+
+def test_kicks_after_dwelling_then_settles_then_moves_on():
+    cfg = ProbeConfig(dwell_steps=2, settle_steps=1)
+    planner = ProbePlanner(cfg)
+    at = np.array([0.85 - cfg.standoff, -0.4 + cfg.foot_offset])
+    phases = [planner.update(at, BOXES, HALF, step_completed=True).phase for _ in range(3)]
+    assert phases[-1] == "kick"
+    kick = planner.update(at, BOXES, HALF, step_completed=False)
+    assert kick.kick_leg == RIGHT
+    np.testing.assert_allclose(kick.kick_target, [0.85 + cfg.kick_depth, -0.4])
+    planner.kick_finished()
+    assert planner.update(at, BOXES, HALF, step_completed=False).phase == "settle"
+    nxt = planner.update(at, BOXES, HALF, step_completed=True)
+    assert nxt.box == 1 and nxt.phase == "approach"
+    np.testing.assert_allclose(nxt.standoff, [0.85 - cfg.standoff, 0.4 - cfg.foot_offset])
+    at2 = nxt.standoff
+    for _ in range(3):
+        planner.update(at2, BOXES, HALF, step_completed=True)
+    assert planner.update(at2, BOXES, HALF, step_completed=False).kick_leg == LEFT
+
+
+def test_leaving_the_standoff_restarts_the_dwell():
+    cfg = ProbeConfig(dwell_steps=2)
+    planner = ProbePlanner(cfg)
+    at = np.array([0.85 - cfg.standoff, -0.4 + cfg.foot_offset])
+    planner.update(at, BOXES, HALF, step_completed=True)
+    planner.update(at + np.array([0.2, 0.0]), BOXES, HALF, step_completed=True)  # pushed away
+    assert planner.update(at, BOXES, HALF, step_completed=True).phase == "approach"
+
+
+def test_done_after_all_boxes():
+    cfg = ProbeConfig(dwell_steps=0, settle_steps=0)
+    planner = ProbePlanner(cfg)
+    for box in (0, 1):
+        at = planner.update(np.array([0.0, 0.4 * (2 * box - 1)]), BOXES, HALF, False).standoff
+        assert planner.update(at, BOXES, HALF, step_completed=True).phase == "kick"
+        planner.kick_finished()
+        planner.update(at, BOXES, HALF, step_completed=True)
+    assert planner.done
+    assert planner.update(np.zeros(2), BOXES, HALF, False).phase == "done"
+
+
+def test_probe_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="standoff"):
+        ProbeConfig(standoff=-0.1)
+    with pytest.raises(ValueError, match="dwell_steps"):
+        ProbeConfig(dwell_steps=-1)
