@@ -260,8 +260,10 @@ def test_paper_filter_matches_exact_qp(primary, secondary, u_d, weight, u_max, x
         np.testing.assert_allclose(res.u, brake(x, u_max))
         return
     assert primary[0] @ res.u >= primary[1] - VIOLATION
+    # Both sides are solved to ~1e-6 (DAQP's tolerance, the reference's own bound handling):
+    # compare at 5e-6, e.g. u_max = 0.99999 gave 0.999990 against a reference 0.999992.
     np.testing.assert_allclose(
-        res.u, eliminated_paper_qp(u_d, primary, secondary, weight, u_max), atol=1e-6)
+        res.u, eliminated_paper_qp(u_d, primary, secondary, weight, u_max), atol=5e-6)
 
 
 @pytest.mark.parametrize(
