@@ -186,6 +186,9 @@ class ProbeConfig:
         enabled: Kick each box once before heading to the goal (the estimation methods).
         standoff: Distance from the near face to the kicking foot's centre at the standoff [m].
         kick_depth: How far past the near face the kick aims the foot centre [m].
+        max_reach: Cap on the poke's forward reach from the lifting foot [m]: a longer, faster
+            poke throws the body forward (measured: a 0.29 m poke walked the robot into the
+            boxes).
         kick_apex_height: Swing-curve height parameter of the kicking step (lower than a
             normal step, so the foot meets the face low) [m].
         position_tolerance: Standoff position error at which the robot counts as there [m].
@@ -196,9 +199,10 @@ class ProbeConfig:
 
     enabled: bool = False
     standoff: float = 0.12
-    kick_depth: float = 0.12
+    kick_depth: float = 0.06
+    max_reach: float = 0.15
     kick_apex_height: float = 0.12
-    position_tolerance: float = 0.05
+    position_tolerance: float = 0.08
     dwell_steps: int = 4
     settle_steps: int = 4
     foot_offset: float = 0.135

@@ -35,7 +35,7 @@ import numpy as np
 from safewalk.config import ControllerConfig
 from safewalk.estimation.probe import ProbePlanner, ProbeTarget
 from safewalk.gait.hlip import HlipModel, lip_flow, lqr_gain, p1_orbit, p2_orbit
-from safewalk.gait.swing import SwingTrajectory
+from safewalk.gait.swing import SwingTrajectory, poke_profile
 from safewalk.navigation import Navigator
 from safewalk.robot.cassie import FOOT_RADIUS
 from safewalk.robot.kinematics import CassieKinematics, quat_error, quat_yaw, yaw_quat
@@ -70,6 +70,8 @@ TOUCH_THRESHOLD = 10.0
 IK_RCOND = 1e-4
 FF_RCOND_SINGLE = 1e-6
 FF_RCOND_DOUBLE = 1e-3
+# Swing phases between which a probing poke leaves and rejoins the swing path.
+POKE_WINDOW = (0.15, 1.0)
 
 
 @dataclass
@@ -187,6 +189,7 @@ class WalkingController:
         self.box_observer = box_observer
         self.probe_target: ProbeTarget | None = None
         self._kick_step: int | None = None  # step count of the swing that is the kick
+        self._poke_reach = np.zeros(2)
         self._probe_steps_seen = 0
 
     # ------------------------------------------------------------------ public API
@@ -313,6 +316,11 @@ class WalkingController:
                 and self.gait.mode == "walk" and self.gait.step_time == 0.0)
         if kick:
             self._kick_step = self.gait.step_count
+            # Reach of the poke: from the lifting foot to the target past the near face, along
+            # the heading (the lateral placement is left to the stepping law).
+            forward = np.array([self._heading_cos, self._heading_sin])
+            reach = float(forward @ (target.kick_target - self.kin.rigid_foot_pos[swing][:2]))
+            self._poke_reach = forward * min(max(reach, 0.0), self.config.probe.max_reach)
         self._swing = SwingTrajectory(
             start=self.kin.rigid_foot_pos[swing].copy(),
             apex_height=(self.config.probe.kick_apex_height if kick
@@ -415,12 +423,14 @@ class WalkingController:
         off_x = step_x + kin.ankle_to_centre[swing, 0]
         off_y = step_y + kin.ankle_to_centre[swing, 1]
         target = np.array([pivot_x + c * off_x - s * off_y, pivot_y + s * off_x + c * off_y])
-        if self._kick_step == gait.step_count:
-            # This swing is a probing kick: through the box's near face instead of the H-LIP
-            # landing point (the stepping law takes over again at the next step).
-            target = self.probe_target.kick_target
         gait.swing_target = target
         foot_des, foot_vel_des = self._swing.evaluate(target, phase, hc.t_ssp)
+        if self._kick_step == gait.step_count:
+            # A probing poke: out through the box's near face and back onto the swing path,
+            # which still lands where the stepping law says.
+            bump, bump_rate = poke_profile(phase, *POKE_WINDOW)
+            foot_des[:2] += self._poke_reach * bump
+            foot_vel_des[:2] += self._poke_reach * bump_rate / hc.t_ssp
         # Tasks, filled in place. Rows: pelvis x, y held where they are (0-1, zero error and
         # the measured velocity), COM height (2), pelvis orientation (3-5), swing-foot position
         # (6-8), swing-foot yaw and pitch (9-10).

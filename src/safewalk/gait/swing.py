@@ -230,3 +230,26 @@ class SwingTrajectory:
             ]
         )
         return position, velocity
+
+
+def poke_profile(s: float, start: float = 0.25, end: float = 0.85) -> tuple[float, float]:
+    """Smooth out-and-back bump for a poke superimposed on a swing, and its s-derivative.
+
+    b(s) = sin²(π (s − s₀)/(s₁ − s₀)) on [s₀, s₁], zero outside: it leaves and rejoins the swing
+    path with zero slope, peaking at the middle of the window with b = 1.
+
+    Args:
+        s: Swing phase in [0, 1].
+        start: Phase s₀ at which the poke begins.
+        end: Phase s₁ at which it is back on the path.
+
+    Returns:
+        ``(b, db/ds)``.
+    """
+    if not 0.0 <= start < end <= 1.0:
+        raise ValueError(f"poke_profile needs 0 <= start < end <= 1, got {start!r}, {end!r}")
+    if s <= start or s >= end:
+        return 0.0, 0.0
+    width = end - start
+    angle = math.pi * (s - start) / width
+    return math.sin(angle) ** 2, math.pi / width * math.sin(2.0 * angle)

@@ -1,0 +1,255 @@
+"""Ground-truth contact forces and friction coefficients from MuJoCo, for metrics and tests.
+
+The controller never imports this module (DESIGN.md 1 and 3.6): it reads MuJoCo's contact
+list, which a real robot does not have. Its job is to check the controller's estimates (the
+interaction force f̂ against the true foot–box force) and the scene (that the box–floor
+contact really has the scenario's μ and the feet keep theirs).
+
+MuJoCo's convention (checked in ``tests/test_boxes.py`` by a box resting on the floor, whose
+floor force must be ``+m g`` up): for contact ``i``, ``mj_contactForce`` returns
+``f_c = [f_n, f_t1, f_t2, τ…]`` in the contact frame, whose rows are the unit vectors
+``frame = [n; t1; t2]`` in world coordinates, with the normal ``n`` pointing from ``geom1``
+to ``geom2``. A positive (repulsive) ``f_n`` pushes ``geom2`` along ``+n``, so the force that
+``geom1`` exerts on ``geom2`` is, in the world frame, ``f_w = frameᵀ f_c[:3]``, and ``geom2``
+exerts ``−f_w`` on ``geom1``.
+
+Read forces after a completed ``mj_step`` (or ``mj_forward``): after ``mj_step1`` alone the
+constraint forces are stale (DESIGN.md 4d).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "box_floor_friction_coefficients",
+    "box_geoms",
+    "contact_forces_on",
+    "contact_friction_coefficients",
+    "floor_box_forces",
+    "foot_box_forces",
+    "foot_floor_friction_coefficients",
+    "robot_box_forces",
+]
+
+FLOOR_GEOM = "floor"
+"""Name of the floor geom in the Menagerie scene."""
+
+
+def box_geoms(model: mujoco.MjModel, box_bodies: Sequence[int]) -> NDArray[np.intp]:
+    """The collision geom of each box body (the scene gives each box exactly one).
+
+    Args:
+        model: Compiled model.
+        box_bodies: Body ids of the boxes.
+
+    Returns:
+        ``(n,)`` geom ids, in the order of ``box_bodies``.
+
+    Raises:
+        ValueError: A body does not have exactly one geom.
+    """
+    geoms = []
+    for body in box_bodies:
+        if model.body_geomnum[body] != 1:
+            raise ValueError(f"body {body} ({model.body(body).name!r}) has "
+                             f"{model.body_geomnum[body]} geoms, expected 1")
+        geoms.append(int(model.body_geomadr[body]))
+    return np.array(geoms, dtype=np.intp)
+
+
+def _active_contacts(data: mujoco.MjData) -> NDArray[np.intp]:
+    """Indices of the contacts that take part in the constraint solve (``efc_address ≥ 0``).
+
+    Excluded contacts (and contacts inside a margin gap) have no constraint rows and no force.
+    """
+    return np.flatnonzero(data.contact.efc_address[: data.ncon] >= 0)
+
+
+def _membership(
+    model: mujoco.MjModel, geoms: Sequence[int] | NDArray[np.integer]
+) -> NDArray[np.bool_]:
+    """``(ngeom,)`` mask of the given geoms: a table look-up per contact, cheaper than isin."""
+    mask = np.zeros(model.ngeom, dtype=bool)
+    mask[np.asarray(geoms, dtype=np.intp)] = True
+    return mask
+
+
+def contact_forces_on(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    sources: Sequence[int] | NDArray[np.integer],
+    targets: Sequence[int] | NDArray[np.integer],
+) -> NDArray[np.float64]:
+    """Total contact force that any of the ``sources`` geoms exerts on each ``targets`` geom.
+
+    ``F_j = Σ_i s_ij frameᵢᵀ f_c,i[:3]`` over the active contacts ``i`` between a source and
+    target ``j``, with ``s_ij = +1`` when the target is ``geom2`` of the contact and ``−1`` when
+    it is ``geom1``. A contact between two targets that are also both sources counts for both.
+
+    Args:
+        model: Compiled model.
+        data: State after a completed step or forward pass.
+        sources: Geom ids exerting the force.
+        targets: Geom ids receiving it.
+
+    Returns:
+        ``(len(targets), 3)`` forces [N], world frame, acting ON each target.
+    """
+    targets = np.asarray(targets, dtype=np.intp)
+    sources = np.asarray(sources, dtype=np.intp)
+    out = np.zeros((len(targets), 3))
+    active = _active_contacts(data)
+    if active.size == 0 or targets.size == 0:
+        return out
+    geom1 = data.contact.geom1[active]
+    geom2 = data.contact.geom2[active]
+    is_source = _membership(model, sources)
+    # Row j of each mask says whether target j is geom2 (resp. geom1) of the contact.
+    on2 = (geom2[None, :] == targets[:, None]) & is_source[geom1][None, :]
+    on1 = (geom1[None, :] == targets[:, None]) & is_source[geom2][None, :]
+    used = np.flatnonzero(on1.any(axis=0) | on2.any(axis=0))
+    if used.size == 0:
+        return out
+    frames = data.contact.frame[active[used]].reshape(-1, 3, 3)
+    local = np.zeros((used.size, 6))
+    for k, i in enumerate(active[used]):
+        mujoco.mj_contactForce(model, data, int(i), local[k])
+    world = np.einsum("kij,ki->kj", frames, local[:, :3])  # frameᵀ f per contact
+    sign = on2[:, used].astype(float) - on1[:, used].astype(float)
+    return sign @ world
+
+
+def foot_box_forces(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    foot_geoms: Sequence[int] | NDArray[np.integer],
+    box_geoms: Sequence[int] | NDArray[np.integer],
+) -> NDArray[np.float64]:
+    """Force the feet exert ON each box [N], world frame: the truth for the estimate f̂.
+
+    Args:
+        model: Compiled model.
+        data: State after a completed step.
+        foot_geoms: The foot collision geoms (``CassieIndex.foot_geoms``).
+        box_geoms: The box geoms (:func:`box_geoms`).
+
+    Returns:
+        ``(n_boxes, 3)`` forces [N].
+    """
+    return contact_forces_on(model, data, foot_geoms, box_geoms)
+
+
+def robot_box_forces(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    robot_geoms: Sequence[int] | NDArray[np.integer],
+    box_geoms: Sequence[int] | NDArray[np.integer],
+) -> NDArray[np.float64]:
+    """Force the whole robot exerts ON each box [N], world frame (shins and thighs included).
+
+    Compared with :func:`foot_box_forces` it shows contacts the foot-only estimate misses.
+
+    Args:
+        model: Compiled model.
+        data: State after a completed step.
+        robot_geoms: All robot geoms (``CassieIndex.robot_geoms``).
+        box_geoms: The box geoms (:func:`box_geoms`).
+
+    Returns:
+        ``(n_boxes, 3)`` forces [N].
+    """
+    return contact_forces_on(model, data, robot_geoms, box_geoms)
+
+
+def floor_box_forces(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    box_geoms: Sequence[int] | NDArray[np.integer],
+    floor_geom: int | None = None,
+) -> NDArray[np.float64]:
+    """Force the floor exerts ON each box [N], world frame: normal support plus friction.
+
+    Args:
+        model: Compiled model.
+        data: State after a completed step.
+        box_geoms: The box geoms (:func:`box_geoms`).
+        floor_geom: Floor geom id; the geom named ``floor`` by default.
+
+    Returns:
+        ``(n_boxes, 3)`` forces [N]; ``≈ (0, 0, m g)`` for a box at rest on the floor.
+    """
+    floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
+    return contact_forces_on(model, data, [floor], box_geoms)
+
+
+def contact_friction_coefficients(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    geoms_a: Sequence[int] | NDArray[np.integer],
+    geoms_b: Sequence[int] | NDArray[np.integer],
+) -> NDArray[np.float64]:
+    """Tangential μ (``contact.friction[0]``) of the active contacts between two geom sets.
+
+    A contact matches when one geom is in ``geoms_a`` and the other in ``geoms_b``, in either
+    order. This is the μ MuJoCo actually uses for the contact, after combining the geoms' values
+    (maximum) or taking an explicit ``<pair>``'s.
+
+    Args:
+        model: Compiled model.
+        data: State after a collision pass (any step or forward).
+        geoms_a: First set of geom ids.
+        geoms_b: Second set of geom ids.
+
+    Returns:
+        ``(k,)`` coefficients of the ``k`` matching contacts (empty when there are none).
+    """
+    active = _active_contacts(data)
+    geom1 = data.contact.geom1[active]
+    geom2 = data.contact.geom2[active]
+    in_a, in_b = _membership(model, geoms_a), _membership(model, geoms_b)
+    match = (in_a[geom1] & in_b[geom2]) | (in_b[geom1] & in_a[geom2])
+    return data.contact.friction[active[match], 0].copy()
+
+
+def box_floor_friction_coefficients(
+    model: mujoco.MjModel, data: mujoco.MjData, box_geom: int, floor_geom: int | None = None
+) -> NDArray[np.float64]:
+    """μ of the active contacts between one box and the floor.
+
+    Args:
+        model: Compiled model.
+        data: State after a collision pass.
+        box_geom: The box's geom id.
+        floor_geom: Floor geom id; the geom named ``floor`` by default.
+
+    Returns:
+        ``(k,)`` coefficients, one per box–floor contact point.
+    """
+    floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
+    return contact_friction_coefficients(model, data, [box_geom], [floor])
+
+
+def foot_floor_friction_coefficients(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    foot_geoms: Sequence[int] | NDArray[np.integer],
+    floor_geom: int | None = None,
+) -> NDArray[np.float64]:
+    """μ of the active contacts between the feet and the floor.
+
+    Args:
+        model: Compiled model.
+        data: State after a collision pass.
+        foot_geoms: The foot collision geoms (``CassieIndex.foot_geoms``).
+        floor_geom: Floor geom id; the geom named ``floor`` by default.
+
+    Returns:
+        ``(k,)`` coefficients, one per foot–floor contact point.
+    """
+    floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
+    return contact_friction_coefficients(model, data, foot_geoms, [floor])

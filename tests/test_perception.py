@@ -1,0 +1,244 @@
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from safewalk.scenario import Perception
+from safewalk.world.perception import BoxAccelerationFilter, BoxObserver
+from safewalk.world.scene import BoxSpec, build_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_scene([
+        BoxSpec("a", (3.0, 0.0), 0.0, (0.3, 0.3, 0.3), 10.0, 0.5),
+        BoxSpec("b", (3.0, 1.0), 0.7, (0.4, 0.2, 0.1), 5.0, 0.3),
+    ])
+
+
+def tumbling_state(scene):
+    """Both boxes in the air with a tilted orientation and an arbitrary twist."""
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    rng = np.random.default_rng(7)
+    for body in scene.box_bodies:
+        joint = model.body_jntadr[body]
+        qa, va = model.jnt_qposadr[joint], model.jnt_dofadr[joint]
+        data.qpos[qa + 2] = 1.5
+        quat = rng.normal(size=4)
+        data.qpos[qa + 3:qa + 7] = quat / np.linalg.norm(quat)
+        data.qvel[va:va + 6] = rng.normal(scale=2.0, size=6)
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def object_velocity(model, data, body):
+    """(angular, linear) world-frame velocity of the body origin from MuJoCo itself."""
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
+    return vel[:3], vel[3:]
+
+
+def test_noise_free_observation_is_the_truth(scene):
+    model = scene.model
+    data = tumbling_state(scene)
+    obs = BoxObserver(model, scene.box_bodies, Perception(), np.random.default_rng(0)).observe(data)
+    assert obs.time == data.time
+    for i, body in enumerate(scene.box_bodies):
+        np.testing.assert_allclose(obs.position[i], data.xpos[body], atol=1e-12)
+        rot = data.xmat[body].reshape(3, 3)
+        assert obs.yaw[i] == pytest.approx(math.atan2(rot[1, 0], rot[0, 0]), abs=1e-12)
+        angular, linear = object_velocity(model, data, body)
+        np.testing.assert_allclose(obs.linear_velocity[i], linear, atol=1e-12)
+        np.testing.assert_allclose(obs.angular_velocity[i], angular, atol=1e-12)
+        # The free joint's angular qvel is body-frame: it differs from the world one when tilted.
+        joint = model.body_jntadr[body]
+        body_frame = data.qvel[model.jnt_dofadr[joint] + 3:model.jnt_dofadr[joint] + 6]
+        assert np.linalg.norm(body_frame - angular) > 0.1
+
+
+def test_upright_yaw_matches_the_scenario(scene):
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    obs = BoxObserver(model, scene.box_bodies, Perception(), np.random.default_rng(0)).observe(data)
+    np.testing.assert_allclose(obs.yaw, [0.0, 0.7], atol=1e-12)
+    np.testing.assert_allclose(obs.position[:, :2], [[3.0, 0.0], [3.0, 1.0]], atol=1e-12)
+
+
+def test_observation_is_current_after_a_step(scene):
+    # After mj_step, data.xpos still holds the pose before the step; the observation must not.
+    model = scene.model
+    data = tumbling_state(scene)
+    observer = BoxObserver(model, scene.box_bodies, Perception(), np.random.default_rng(0))
+    for _ in range(20):
+        mujoco.mj_step(model, data)
+    obs = observer.observe(data)
+    stale = data.xpos[list(scene.box_bodies)].copy()
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(obs.position, data.xpos[list(scene.box_bodies)], atol=1e-12)
+    assert np.abs(stale - obs.position).max() > 1e-4
+    for i, body in enumerate(scene.box_bodies):
+        angular, linear = object_velocity(model, data, body)
+        np.testing.assert_allclose(obs.linear_velocity[i], linear, atol=1e-12)
+        np.testing.assert_allclose(obs.angular_velocity[i], angular, atol=1e-12)
+
+
+def test_observation_arrays_are_read_only(scene):
+    data = tumbling_state(scene)
+    obs = BoxObserver(scene.model, scene.box_bodies, Perception(),
+                      np.random.default_rng(0)).observe(data)
+    with pytest.raises(ValueError):
+        obs.position[0, 0] = 1.0
+    with pytest.raises(ValueError):
+        obs.yaw[0] = 1.0
+
+
+def test_noise_has_the_configured_sigma(scene):
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    # Box b near the yaw wrap, so noise crosses ±π and the wrap is exercised.
+    qa = model.jnt_qposadr[model.body_jntadr[scene.box_bodies[1]]]
+    yaw_b = math.pi - 0.01
+    data.qpos[qa + 3:qa + 7] = [math.cos(yaw_b / 2), 0.0, 0.0, math.sin(yaw_b / 2)]
+    data.qvel[model.jnt_dofadr[model.body_jntadr[scene.box_bodies[0]]]:][:6] = [
+        0.2, -0.1, 0.05, 0.0, 0.0, 0.3]
+    mujoco.mj_forward(model, data)
+    truth = BoxObserver(model, scene.box_bodies, Perception(),
+                        np.random.default_rng(0)).observe(data)
+    noise = Perception(position_noise_m=0.02, velocity_noise_mps=0.05, yaw_noise_rad=0.1)
+    observer = BoxObserver(model, scene.box_bodies, noise, np.random.default_rng(1))
+    n = 4000
+    obs = [observer.observe(data) for _ in range(n)]
+    dpos = np.array([o.position for o in obs]) - truth.position
+    dvel = np.array([o.linear_velocity for o in obs]) - truth.linear_velocity
+    dyaw = np.array([o.yaw for o in obs]) - truth.yaw
+    dyaw = np.mod(dyaw + math.pi, 2 * math.pi) - math.pi
+    yaws = np.array([o.yaw for o in obs])
+    assert yaws.min() >= -math.pi and yaws.max() < math.pi
+    assert (yaws < 0).mean() > 0.4  # box b's noisy yaw wrapped to near −π
+    # Sample std of n normals: relative standard error 1/√(2n) ≈ 1.1%; allow 5%.
+    for err, sigma in ((dpos[..., :2], 0.02), (dvel[..., :2], 0.05), (dyaw, 0.1)):
+        flat = err.reshape(n, -1)
+        np.testing.assert_allclose(flat.std(axis=0), sigma, rtol=0.05)
+        assert np.all(np.abs(flat.mean(axis=0)) < 4 * sigma / math.sqrt(n))
+    # Channels are independent: every pairwise correlation is at noise level (|r| < 4/√n).
+    channels = np.column_stack([dpos[..., :2].reshape(n, -1), dvel[..., :2].reshape(n, -1), dyaw])
+    corr = np.corrcoef(channels.T) - np.eye(channels.shape[1])
+    assert np.abs(corr).max() < 4 / math.sqrt(n)
+    # Vertical components and spin are exact.
+    assert np.all(dpos[..., 2] == 0.0) and np.all(dvel[..., 2] == 0.0)
+    assert all(np.array_equal(o.angular_velocity, truth.angular_velocity) for o in obs)
+
+
+def test_same_seed_same_observations(scene):
+    data = tumbling_state(scene)
+    noise = Perception(position_noise_m=0.01, velocity_noise_mps=0.02, yaw_noise_rad=0.05)
+
+    def run(seed):
+        observer = BoxObserver(scene.model, scene.box_bodies, noise, np.random.default_rng(seed))
+        return [observer.observe(data) for _ in range(5)]
+
+    first, again, other = run(3), run(3), run(4)
+    for a, b, c in zip(first, again, other, strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.yaw, b.yaw)
+        np.testing.assert_array_equal(a.linear_velocity, b.linear_velocity)
+        assert not np.array_equal(a.position, c.position)
+    # Successive observations draw fresh noise.
+    assert not np.array_equal(first[0].position, first[1].position)
+
+
+def test_enabling_one_noise_leaves_the_others_samples_unchanged(scene):
+    data = tumbling_state(scene)
+    position_only = BoxObserver(scene.model, scene.box_bodies, Perception(position_noise_m=0.01),
+                                np.random.default_rng(5)).observe(data)
+    both = BoxObserver(scene.model, scene.box_bodies,
+                       Perception(position_noise_m=0.01, yaw_noise_rad=0.1),
+                       np.random.default_rng(5)).observe(data)
+    np.testing.assert_array_equal(position_only.position, both.position)
+    assert not np.array_equal(position_only.yaw, both.yaw)
+
+
+def test_rejects_a_body_without_free_joint(scene):
+    foot = scene.model.body("left-foot").id
+    with pytest.raises(ValueError, match="left-foot"):
+        BoxObserver(scene.model, [foot], Perception(), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="not a free body"):
+        BoxObserver(scene.model, [0], Perception(), np.random.default_rng(0))
+
+
+# ---------------------------------------------------------------------------------------------
+# BoxAccelerationFilter
+# ---------------------------------------------------------------------------------------------
+
+DT = 0.0005
+
+
+def run_filter(filt, times, velocities):
+    return np.array([filt.update(t, v) for t, v in zip(times, velocities, strict=True)])
+
+
+def test_ramp_gives_the_exact_acceleration_and_the_designed_lag():
+    accel = np.array([[0.8, -0.3, 0.0], [2.0, 1.0, -0.5]])
+    filt = BoxAccelerationFilter(2, cutoff_hz=10.0)
+    times = np.arange(0, 0.6, DT)
+    out = run_filter(filt, times, times[:, None, None] * accel)
+    assert np.array_equal(out[0], np.zeros((2, 3)))
+    np.testing.assert_allclose(out[-1], accel, rtol=1e-6, atol=1e-9)
+    # Butterworth lag 2ζ/ω = √2 / (2π · 10 Hz) = 22.5 ms.
+    assert filt.ramp_lag_s == pytest.approx(math.sqrt(2) / (2 * math.pi * 10.0))
+    np.testing.assert_allclose(filt.velocity, accel * (times[-1] - filt.ramp_lag_s),
+                               rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(filt.acceleration, out[-1])
+
+
+def test_ramp_at_irregular_times_is_still_exact():
+    rng = np.random.default_rng(0)
+    times = np.cumsum(rng.uniform(0.0002, 0.002, size=800))
+    filt = BoxAccelerationFilter(1, cutoff_hz=10.0)
+    out = run_filter(filt, times, (times - times[0])[:, None, None] * [[1.5, -2.0, 0.0]])
+    np.testing.assert_allclose(out[-1], [[1.5, -2.0, 0.0]], rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize(("freq", "gain", "phase"), [
+    (1.0, 1.0 / math.sqrt(1 + 0.1 ** 4), math.atan2(math.sqrt(2) * 0.1, 1 - 0.01)),
+    (10.0, 1.0 / math.sqrt(2.0), math.pi / 2),
+    (50.0, 1.0 / math.sqrt(1 + 5.0 ** 4), math.pi - math.atan2(math.sqrt(2) * 5, 25 - 1)),
+])
+def test_sine_attenuation_and_phase_are_butterworth(freq, gain, phase):
+    # v = sin(ω t), true a = ω cos(ω t); a steady estimate is gain·ω·cos(ω t − phase).
+    filt = BoxAccelerationFilter(1, cutoff_hz=10.0)
+    w = 2 * math.pi * freq
+    times = np.arange(0, 1.0 + 3.0 / freq, DT)
+    v = np.zeros((len(times), 1, 3))
+    v[:, 0, 0] = np.sin(w * times)
+    out = run_filter(filt, times, v)[:, 0, 0]
+    tail = times > 0.5  # transients (≈ 70 ms) long gone
+    basis = np.column_stack([np.cos(w * times[tail]), np.sin(w * times[tail])])
+    c, s = np.linalg.lstsq(basis, out[tail], rcond=None)[0]
+    # Tustin's frequency warping moves the 50 Hz gain by 0.2%.
+    assert math.hypot(c, s) / w == pytest.approx(gain, rel=3e-3)
+    assert math.atan2(s, c) == pytest.approx(phase, abs=2e-3)
+
+
+def test_repeated_time_returns_the_last_estimate_and_backwards_time_fails():
+    filt = BoxAccelerationFilter(1)
+    filt.update(0.0, [[0.0, 0.0, 0.0]])
+    first = filt.update(0.01, [[0.1, 0.0, 0.0]])
+    np.testing.assert_array_equal(filt.update(0.01, [[5.0, 5.0, 5.0]]), first)
+    np.testing.assert_array_equal(filt.update(0.011, [[0.1, 0.0, 0.0]])[0, 1:], [0.0, 0.0])
+    with pytest.raises(ValueError, match="backwards"):
+        filt.update(0.005, [[0.0, 0.0, 0.0]])
+
+
+def test_filter_validates_its_input():
+    with pytest.raises(ValueError, match="shape"):
+        BoxAccelerationFilter(2).update(0.0, np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="cutoff"):
+        BoxAccelerationFilter(1, cutoff_hz=0.0)
+    with pytest.raises(ValueError, match="damping"):
+        BoxAccelerationFilter(1, damping=-1.0)
