@@ -26,13 +26,14 @@ dropped because the stance-foot pitch is already fixed by the contact rows of th
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from safewalk.config import ControllerConfig
+from safewalk.estimation.online import OnlineEstimator
 from safewalk.estimation.probe import ProbePlanner, ProbeTarget
 from safewalk.gait.hlip import HlipModel, lip_flow, lqr_gain, p1_orbit, p2_orbit
 from safewalk.gait.swing import SwingTrajectory, poke_profile
@@ -51,11 +52,15 @@ class BoxView:
 
     Attributes:
         positions: Box centres, world (n, 3) [m].
+        velocities: Box linear velocities, world (n, 3) [m/s].
         half_depths: Half extent of each box footprint along the heading (n,) [m].
+        half_sizes: Half edge lengths of each footprint (n, 2) [m].
     """
 
     positions: np.ndarray
+    velocities: np.ndarray
     half_depths: np.ndarray
+    half_sizes: np.ndarray
 
 
 BoxSource = Callable[[mujoco.MjData], BoxView]
@@ -70,6 +75,8 @@ TOUCH_THRESHOLD = 10.0
 IK_RCOND = 1e-4
 FF_RCOND_SINGLE = 1e-6
 FF_RCOND_DOUBLE = 1e-3
+# Foot centre to the front end of the line foot: capsule half-length 0.08 + radius [m].
+FOOT_FRONT_OFFSET = 0.08 + FOOT_RADIUS
 # Swing phases between which a probing poke leaves and rejoins the swing path.
 POKE_WINDOW = (0.15, 1.0)
 
@@ -107,12 +114,14 @@ class WalkingController:
         heading: Desired heading [rad] (the start yaw: the robot walks in any direction
             without turning).
         probe: Optional probing behaviour (kick each box once before heading to the goal).
-        box_observer: Perception of the boxes (positions and sizes), needed with ``probe``.
+        box_observer: Perception of the boxes (pose, twist, size), needed with ``probe``.
+        box_frictions: Box–floor μ per box, known to the controller (mass estimation).
     """
 
     def __init__(self, scene: Scene, config: ControllerConfig, goal: np.ndarray,
                  heading: float = 0.0, probe: ProbePlanner | None = None,
-                 box_observer: BoxSource | None = None) -> None:
+                 box_observer: BoxSource | None = None,
+                 box_frictions: Sequence[float] = ()) -> None:
         self.scene = scene
         self.model = scene.model
         self.index = scene.index
@@ -187,6 +196,10 @@ class WalkingController:
             raise ValueError("probing needs a box observer")
         self.probe = probe
         self.box_observer = box_observer
+        self.estimator = (OnlineEstimator(self.index.mass, self.hlip.lam, box_frictions)
+                          if probe is not None else None)
+        self._estimating_box: int | None = None
+        self._swing_error = 0.0
         self.probe_target: ProbeTarget | None = None
         self._kick_step: int | None = None  # step count of the swing that is the kick
         self._poke_reach = np.zeros(2)
@@ -294,7 +307,23 @@ class WalkingController:
         gait.step_time = 0.5 * self.hlip.t_ssp
         self._start_swing(data, com_xy)
 
-    def _navigate(self, data: mujoco.MjData) -> np.ndarray:
+    def _estimate(self, data: mujoco.MjData, com_vel: np.ndarray, boxes: BoxView,
+                  target: ProbeTarget) -> None:
+        """Feed the online estimator; close a box's estimate when its probe is over."""
+        kin, swing = self.kin, 1 - self.gait.stance
+        # The foot's front end (capsule half-length plus radius along the foot line).
+        front = kin.rigid_foot_pos[swing][:2] + FOOT_FRONT_OFFSET * kin.foot_line[swing][:2]
+        self.estimator.update(data.time, kin.com, com_vel, kin.ankle_pos[self.gait.stance][:2],
+                              self._swing_error, front, boxes.positions, boxes.velocities,
+                              boxes.half_sizes)
+        if target.phase == "kick":
+            self._estimating_box = target.box
+        elif self._estimating_box is not None and (target.box != self._estimating_box
+                                                   or target.phase == "done"):
+            self.estimator.finish_box(self._estimating_box)
+            self._estimating_box = None
+
+    def _navigate(self, data: mujoco.MjData, com_vel: np.ndarray) -> np.ndarray:
         """Desired velocity: toward the probing standoff while probing, else the goal."""
         pelvis = data.qpos[0:2]
         if self.probe is None or self.probe.done:
@@ -304,6 +333,7 @@ class WalkingController:
         self._probe_steps_seen = self.gait.step_count
         target = self.probe.update(pelvis, boxes.positions, boxes.half_depths, stepped)
         self.probe_target = target
+        self._estimate(data, com_vel, boxes, target)
         if target.phase == "done":
             self.navigator.restart(data.time, pelvis)
             return self.navigator.desired_velocity(data.time, pelvis, self.heading)
@@ -401,7 +431,7 @@ class WalkingController:
         ch, sh = math.cosh(lam * time_left), math.sinh(lam * time_left)
         p_pre_x, v_pre_x = p_x * ch + v_x * sh / lam, p_x * lam * sh + v_x * ch
         p_pre_y, v_pre_y = p_y * ch + v_y * sh / lam, p_y * lam * sh + v_y * ch
-        self.desired_velocity = self._navigate(data)
+        self.desired_velocity = self._navigate(data, com_vel)
         vel_x = float(self.desired_velocity[0] * (1.0 + gait.speed_gain[0]))
         vel_y = float(self.desired_velocity[1] * (1.0 + gait.speed_gain[1]))
         # Target orbits (linear in velocity and width, tabulated in __init__). Left swing
@@ -440,6 +470,7 @@ class WalkingController:
         error[2] = (FLOOR_HEIGHT + hc.z0 - kin.com[2]
                     - self.config.task.com_height_damping_time * com_vel[2])
         error[6:9] = foot_des - kin.rigid_foot_pos[swing]
+        self._swing_error = float(np.linalg.norm(error[6:9]))
         foot_axes = kin.foot_orientation_rows(swing)
         error[9:11] = foot_axes @ quat_error(self._foot_quat_des[swing],
                                              kin.rigid_foot_quat[swing])

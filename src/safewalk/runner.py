@@ -21,11 +21,13 @@ import mujoco
 import numpy as np
 
 import safewalk
+from safewalk.analysis.contact import box_geoms, robot_box_forces
 from safewalk.controller import BoxView, WalkingController
 from safewalk.estimation.probe import ProbePlanner
 from safewalk.io import atomic_write_json, atomic_write_npz
 from safewalk.robot.kinematics import quat_yaw
 from safewalk.scenario import Scenario
+from safewalk.world.perception import BoxObserver
 from safewalk.world.scene import BoxSpec, Scene, build_scene
 
 METHODS = ("baseline", "cbf", "cbf-dob")
@@ -79,29 +81,36 @@ class Episode:
         mujoco.mj_forward(self.model, self.data)
         probe = (ProbePlanner(cfg.probe, heading=scenario.start_yaw)
                  if cfg.probe.enabled and scenario.obstacles else None)
-        self.controller = WalkingController(self.scene, cfg, np.asarray(scenario.goal),
-                                            heading=scenario.start_yaw, probe=probe,
-                                            box_observer=self._box_view if probe else None)
+        self.box_observer = BoxObserver(self.model, self.scene.box_bodies, scenario.perception,
+                                        np.random.default_rng([seed, 1]))
+        self._box_sizes = np.array([o.size[:2] for o in scenario.obstacles]).reshape(-1, 2)
+        self.controller = WalkingController(
+            self.scene, cfg, np.asarray(scenario.goal), heading=scenario.start_yaw,
+            probe=probe, box_observer=self._box_view if probe else None,
+            box_frictions=[o.friction for o in scenario.obstacles])
         self.metrics = EpisodeMetrics(min_h={o.name: math.inf for o in scenario.obstacles})
         self._foot_geoms = set(self.scene.index.foot_geoms.tolist())
         self._robot_geoms = set(self.scene.index.robot_geoms.tolist())
         self._floor = self.model.geom("floor").id
+        self._robot_geom_list = self.scene.index.robot_geoms.tolist()
+        self._box_geoms = box_geoms(self.model, self.scene.box_bodies)
+        self.force_samples: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._last_step_count = 0
         self.log: dict[str, list] = {k: [] for k in (
             "t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque", "push",
             "boxes", "probe_box")}
 
     def _box_view(self, data: mujoco.MjData) -> BoxView:
-        """Perceived boxes: centres and the half extent of each footprint along the heading.
+        """Perceived boxes (with the scenario's sensor noise) and their footprint geometry.
 
         The geometry (size) is what a camera sees; masses and contact forces are never passed.
         """
-        positions = data.xpos[list(self.scene.box_bodies)].copy()
-        yaws = np.array([quat_yaw(data.xquat[b]) for b in self.scene.box_bodies])
-        rel = yaws - self.scenario.start_yaw
-        sizes = np.array([o.size[:2] for o in self.scenario.obstacles])
+        seen = self.box_observer.observe(data)
+        rel = seen.yaw - self.scenario.start_yaw
+        sizes = self._box_sizes
         half = 0.5 * (np.abs(np.cos(rel)) * sizes[:, 0] + np.abs(np.sin(rel)) * sizes[:, 1])
-        return BoxView(positions, half)
+        return BoxView(np.asarray(seen.position), np.asarray(seen.linear_velocity), half,
+                       0.5 * sizes)
 
     def _push_force(self, t: float) -> np.ndarray:
         force = np.zeros(3)
@@ -183,6 +192,13 @@ class Episode:
             radius_sq = (box.size[0] ** 2 + box.size[1] ** 2) / 4
             h = float(np.sum((pelvis_xy - d.xpos[body][:2]) ** 2) - radius_sq)
             metrics.min_h[name] = min(metrics.min_h[name], h)
+        estimator = ctrl.estimator
+        if estimator is not None and tick % ctrl.planner_every == 0 and estimator.in_contact.any():
+            # Ground truth for the force estimate (metrics only): MuJoCo's contact forces of
+            # the robot on the box in contact, read after the completed step.
+            true = robot_box_forces(self.model, d, self._robot_geom_list, self._box_geoms)
+            box = int(np.argmax(estimator.in_contact))
+            self.force_samples.append((box, estimator.force.copy(), true[box].copy()))
         if tick % log_every == 0:
             yaw = quat_yaw(d.qpos[3:7])
             metrics.yaw_errors.append(_wrap(yaw - ctrl.heading))
@@ -226,8 +242,10 @@ class Episode:
             "yaw_error_max_rad": float(yaw_errors.max()),
             "yaw_error_rms_rad": float(np.sqrt(np.mean(yaw_errors ** 2))),
             "min_h": {k: (v if math.isfinite(v) else None) for k, v in metrics.min_h.items()},
-            "priority": [],
-            "mass_estimates_kg": {o.name: None for o in scenario.obstacles},
+            "priority": self._priority_names(),
+            "mass_estimates_kg": self._mass_estimates(),
+            "mass_estimates_by_method": self._mass_estimates_by_method(),
+            "force_estimate": self._force_quality(),
             "true_masses_kg": {o.name: o.mass_kg for o in scenario.obstacles},
             "obstacle_displacement_m": displacement,
             "saturation_fraction": metrics.saturated_ticks / max(metrics.ticks, 1),
@@ -240,6 +258,42 @@ class Episode:
             "versions": {"safewalk": safewalk.__version__, "mujoco": mujoco.__version__,
                          "python": platform.python_version(), "numpy": np.__version__},
         }
+
+    def _priority_names(self) -> list[str]:
+        est = self.controller.estimator
+        if est is None:
+            return []
+        return [self.scene.box_names[i] for i in est.order]
+
+    def _mass_estimates(self) -> dict[str, float | None]:
+        est = self.controller.estimator
+        out: dict[str, float | None] = {name: None for name in self.scene.box_names}
+        if est is not None:
+            for i, e in est.estimates.items():
+                out[self.scene.box_names[i]] = e.best.mass_kg
+        return out
+
+    def _mass_estimates_by_method(self) -> dict[str, dict[str, Any]]:
+        est = self.controller.estimator
+        if est is None:
+            return {}
+        return {self.scene.box_names[i]: {
+            method: {"mass_kg": m.mass_kg, "std_kg": m.std_kg, "n_samples": m.n_samples,
+                     "lower_bound_kg": m.lower_bound_kg}
+            for method, m in e.by_method.items()} for i, e in est.estimates.items()}
+
+    def _force_quality(self) -> dict[str, Any]:
+        """Estimated vs true horizontal force on the touched box over the contact samples."""
+        if not self.force_samples:
+            return {"n_samples": 0}
+        est = np.array([s[1][:2] for s in self.force_samples])
+        true = np.array([s[2][:2] for s in self.force_samples])
+        err = np.linalg.norm(est - true, axis=1)
+        corr = [float(np.corrcoef(est[:, k], true[:, k])[0, 1]) if np.std(true[:, k]) > 0
+                and np.std(est[:, k]) > 0 else None for k in range(2)]
+        return {"n_samples": len(self.force_samples), "mae_n": float(err.mean()),
+                "correlation_xy": corr,
+                "mean_true_n": true.mean(axis=0).tolist(), "mean_est_n": est.mean(axis=0).tolist()}
 
     def write_log(self, path: pathlib.Path) -> None:
         """Write the time-series log as ``.npz`` (atomically)."""

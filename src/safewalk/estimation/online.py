@@ -1,0 +1,144 @@
+"""Online interaction-force and mass estimation from the controller's own signals.
+
+Per planner tick the controller hands over its COM state, the stance pivot, the swing foot's
+tracking error and the perceived boxes (pose and twist, never mass or contact forces). This
+module forms the centroidal force estimate, detects foot–box contact, records contact windows
+per box and, when a box's probe is over, estimates its mass with the paper's estimator and the
+better ones of ``safewalk.estimation.mass``, then the priority order. Pure numpy.
+
+Centroidal estimate (the paper's f_cm): with the H-LIP's nominal ground force
+f_ground = (m λ² (c − p)_xy, m g) — the pendulum force through the pivot p that holds the COM
+c at constant height — Newton's law m c̈ = f_ground + f_ext − m g e_z gives the force of the
+environment on the robot f_ext = m c̈ − f_ground + m g e_z, and the force on the box is −f_ext.
+The swing foot's impedance estimate f_imp is not implemented yet, so γ = 1 (f̂ = f_cm).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from safewalk.estimation.force import ContactDetector, WindowRecorder
+from safewalk.estimation.mass import MassEstimate, estimate_from_samples
+from safewalk.estimation.priority import PriorityOrder
+
+G = 9.81
+METHODS = ("paper", "batch", "impulse")
+BEST_METHOD = "impulse"
+
+
+class _DerivativeFilter:
+    """Causal derivative of a vector signal through a first-order low-pass [unit/s]."""
+
+    def __init__(self, size: int, cutoff_hz: float) -> None:
+        self.tau = 1.0 / (2.0 * np.pi * cutoff_hz)
+        self._value = np.zeros(size)
+        self._time: float | None = None
+        self.derivative = np.zeros(size)
+
+    def update(self, t: float, value: np.ndarray) -> np.ndarray:
+        if self._time is None:
+            self._value = np.array(value, float)
+        elif t > self._time:
+            alpha = (t - self._time) / (self.tau + (t - self._time))
+            filtered = self._value + alpha * (value - self._value)
+            self.derivative = (filtered - self._value) / (t - self._time)
+            self._value = filtered
+        self._time = t
+        return self.derivative
+
+
+@dataclass(frozen=True)
+class BoxEstimates:
+    """Estimates of one box, by estimator name."""
+
+    by_method: dict[str, MassEstimate]
+
+    @property
+    def best(self) -> MassEstimate:
+        """The estimate the priority order uses."""
+        return self.by_method[BEST_METHOD]
+
+
+class OnlineEstimator:
+    """Interaction force, contact windows and masses of the boxes being probed.
+
+    Args:
+        robot_mass: Total robot mass [kg].
+        lam: H-LIP λ = √(g/z0) [1/s].
+        frictions: Box–floor μ per box (known to the controller).
+        cutoff_hz: Low-pass cutoff of the COM and box accelerations [Hz].
+        priority_margin: Relative mass margin before two boxes swap priority.
+    """
+
+    def __init__(self, robot_mass: float, lam: float, frictions: Sequence[float],
+                 cutoff_hz: float = 10.0, priority_margin: float = 0.2) -> None:
+        self.mass = robot_mass
+        self.lam = lam
+        self.frictions = tuple(frictions)
+        n = len(self.frictions)
+        self._com_acc = _DerivativeFilter(3, cutoff_hz)
+        self._box_acc = _DerivativeFilter(3 * n, cutoff_hz)
+        self.detectors = [ContactDetector() for _ in range(n)]
+        self.recorder = WindowRecorder()
+        self.estimates: dict[int, BoxEstimates] = {}
+        self.priority = PriorityOrder(margin=priority_margin)
+        self.order: tuple[int, ...] = tuple(range(n))
+        self.force = np.zeros(3)
+        self.in_contact = np.zeros(n, bool)
+
+    def update(self, t: float, com: np.ndarray, com_vel: np.ndarray, pivot_xy: np.ndarray,
+               tracking_error: float, foot_xy: np.ndarray, box_positions: np.ndarray,
+               box_velocities: np.ndarray, box_half_sizes: np.ndarray) -> np.ndarray:
+        """One planner tick: force estimate, contact detection and window recording.
+
+        Args:
+            t: Time [s].
+            com: COM position (3,) [m].
+            com_vel: COM velocity (3,) [m/s].
+            pivot_xy: Stance pivot x, y [m].
+            tracking_error: Swing-foot position tracking error norm [m].
+            foot_xy: Swing-foot centre x, y [m].
+            box_positions: Perceived box centres (n, 3) [m].
+            box_velocities: Perceived box linear velocities (n, 3) [m/s].
+            box_half_sizes: Half footprint extents (n, 2) along the box's own axes, taken as
+                axis-aligned here (the probed boxes are not turned) [m].
+
+        Returns:
+            The estimated force on the box being touched, world frame (3,) [N].
+        """
+        acc = self._com_acc.update(t, com_vel)
+        box_acc = self._box_acc.update(t, box_velocities.reshape(-1)).reshape(-1, 3)
+        ground = np.array([self.mass * self.lam ** 2 * (com[0] - pivot_xy[0]),
+                           self.mass * self.lam ** 2 * (com[1] - pivot_xy[1]),
+                           self.mass * G])
+        f_ext = self.mass * acc - ground + np.array([0.0, 0.0, self.mass * G])
+        self.force = -f_ext
+        for i, detector in enumerate(self.detectors):
+            gap = np.maximum(np.abs(foot_xy - box_positions[i, :2]) - box_half_sizes[i], 0.0)
+            distance = float(np.hypot(gap[0], gap[1]))
+            speed = float(np.hypot(box_velocities[i, 0], box_velocities[i, 1]))
+            active = detector.update(t, tracking_error, speed, distance)
+            self.in_contact[i] = active
+            self.recorder.update(i, active, t, self.force, box_velocities[i, :2],
+                                 box_acc[i, :2])
+        return self.force
+
+    def finish_box(self, box: int) -> BoxEstimates:
+        """Estimate a box's mass from everything recorded for it, and update the priority."""
+        window = self.recorder.window(box) if self.recorder.n_samples(box) else None
+        by_method = {}
+        for method in METHODS:
+            if window is None:
+                by_method[method] = MassEstimate.unknown(method)
+            else:
+                by_method[method] = estimate_from_samples(window, self.frictions[box], method,
+                                                          cutoff_hz=20.0)
+        self.estimates[box] = BoxEstimates(by_method)
+        known = {i: (self.estimates[i].best if i in self.estimates
+                     else MassEstimate.unknown(BEST_METHOD))
+                 for i in range(len(self.frictions))}
+        self.order = self.priority.update(known)
+        return self.estimates[box]
