@@ -5,9 +5,10 @@ from safewalk.estimation.online import OnlineEstimator
 MASS, LAM = 33.3, 3.4
 
 
-def _feed(est, t, com, com_vel, pivot, box_vel=np.zeros(3)):
+def _feed(est, t, com, com_vel, pivot):
+    still = np.zeros((1, 3))
     return est.update(t, com, com_vel, pivot, 0.0, np.array([-5.0, 0.0]),
-                      np.array([[1.0, 0.0, 0.15]]), box_vel[None, :], np.array([[0.15, 0.15]]))
+                      np.array([[1.0, 0.0, 0.15]]), still, np.array([[0.15, 0.15]]))
 
 
 def test_centroidal_force_is_zero_on_the_nominal_pendulum():
