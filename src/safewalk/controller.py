@@ -313,9 +313,17 @@ class WalkingController:
         kin, swing = self.kin, 1 - self.gait.stance
         # The foot's front end (capsule half-length plus radius along the foot line).
         front = kin.rigid_foot_pos[swing][:2] + FOOT_FRONT_OFFSET * kin.foot_line[swing][:2]
+        # Swing-foot Jacobian w.r.t. the swing motors, the knee column including the tarsus it
+        # drives through the achilles rod (d tarsus / d knee from the rigid map).
+        leg = self.index.legs[swing]
+        jac = kin.foot_jac_pos[swing][:, leg.motor_dofs].copy()
+        knee = data.qpos[leg.knee_qpos]
+        slope = (kin.rigid_map(knee + 1e-4) - kin.rigid_map(knee - 1e-4)) / 2e-4
+        jac[:, 3] += slope * kin.foot_jac_pos[swing][:, leg.tarsus_dof]
+        pd_torque = (self.tau - self.tau_ff)[5 * swing:5 * swing + 5]
         self.estimator.update(data.time, kin.com, com_vel, kin.ankle_pos[self.gait.stance][:2],
                               self._swing_error, front, boxes.positions, boxes.velocities,
-                              boxes.half_sizes)
+                              boxes.half_sizes, jac, pd_torque)
         if target.phase == "kick":
             self._estimating_box = target.box
         elif self._estimating_box is not None and (target.box != self._estimating_box

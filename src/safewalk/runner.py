@@ -94,7 +94,8 @@ class Episode:
         self._floor = self.model.geom("floor").id
         self._robot_geom_list = self.scene.index.robot_geoms.tolist()
         self._box_geoms = box_geoms(self.model, self.scene.box_bodies)
-        self.force_samples: list[tuple[int, np.ndarray, np.ndarray]] = []
+        # (box, blended estimate, true force, f_cm, f_imp), forces on the box [N].
+        self.force_samples: list[tuple[int, ...]] = []
         self._last_step_count = 0
         self.log: dict[str, list] = {k: [] for k in (
             "t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque", "push",
@@ -198,7 +199,8 @@ class Episode:
             # the robot on the box in contact, read after the completed step.
             true = robot_box_forces(self.model, d, self._robot_geom_list, self._box_geoms)
             box = int(np.argmax(estimator.in_contact))
-            self.force_samples.append((box, estimator.force.copy(), true[box].copy()))
+            self.force_samples.append((box, estimator.force.copy(), true[box].copy(),
+                                       estimator.force_cm.copy(), estimator.force_imp.copy()))
         if tick % log_every == 0:
             yaw = quat_yaw(d.qpos[3:7])
             metrics.yaw_errors.append(_wrap(yaw - ctrl.heading))
@@ -283,17 +285,24 @@ class Episode:
             for method, m in e.by_method.items()} for i, e in est.estimates.items()}
 
     def _force_quality(self) -> dict[str, Any]:
-        """Estimated vs true horizontal force on the touched box over the contact samples."""
+        """Estimated vs true horizontal force on the touched box over the contact samples.
+
+        For the blend f̂ and its two parts f_cm, f_imp: mean absolute error of the horizontal
+        force and the correlation of each horizontal component with MuJoCo's contact force.
+        """
         if not self.force_samples:
             return {"n_samples": 0}
-        est = np.array([s[1][:2] for s in self.force_samples])
         true = np.array([s[2][:2] for s in self.force_samples])
-        err = np.linalg.norm(est - true, axis=1)
-        corr = [float(np.corrcoef(est[:, k], true[:, k])[0, 1]) if np.std(true[:, k]) > 0
-                and np.std(est[:, k]) > 0 else None for k in range(2)]
-        return {"n_samples": len(self.force_samples), "mae_n": float(err.mean()),
-                "correlation_xy": corr,
-                "mean_true_n": true.mean(axis=0).tolist(), "mean_est_n": est.mean(axis=0).tolist()}
+        out: dict[str, Any] = {"n_samples": len(self.force_samples),
+                               "mean_true_n": true.mean(axis=0).tolist()}
+        for name, column in (("blend", 1), ("centroidal", 3), ("impedance", 4)):
+            est = np.array([s[column][:2] for s in self.force_samples])
+            corr = [float(np.corrcoef(est[:, k], true[:, k])[0, 1])
+                    if np.std(true[:, k]) > 0 and np.std(est[:, k]) > 0 else None
+                    for k in range(2)]
+            out[name] = {"mae_n": float(np.linalg.norm(est - true, axis=1).mean()),
+                         "correlation_xy": corr, "mean_est_n": est.mean(axis=0).tolist()}
+        return out
 
     def write_log(self, path: pathlib.Path) -> None:
         """Write the time-series log as ``.npz`` (atomically)."""

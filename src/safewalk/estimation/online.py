@@ -10,7 +10,11 @@ Centroidal estimate (the paper's f_cm): with the H-LIP's nominal ground force
 f_ground = (m λ² (c − p)_xy, m g) — the pendulum force through the pivot p that holds the COM
 c at constant height — Newton's law m c̈ = f_ground + f_ext − m g e_z gives the force of the
 environment on the robot f_ext = m c̈ − f_ground + m g e_z, and the force on the box is −f_ext.
-The swing foot's impedance estimate f_imp is not implemented yet, so γ = 1 (f̂ = f_cm).
+Impedance estimate (the paper's f_imp): the swing leg's joint PD torque τ_PD (feed-forward
+excluded) is what the leg spends beyond its free motion; mapped to the foot with the leg's
+foot Jacobian J (3 × 5, the knee column including the tarsus it drives), the foot pushes on its
+surroundings with f_imp = (J Jᵀ)⁻¹ J τ_PD (the minimum-norm force that balances τ_PD). Blend:
+f̂ = γ f_cm + (1 − γ) f_imp.
 """
 
 from __future__ import annotations
@@ -74,7 +78,11 @@ class OnlineEstimator:
     """
 
     def __init__(self, robot_mass: float, lam: float, frictions: Sequence[float],
-                 cutoff_hz: float = 10.0, priority_margin: float = 0.2) -> None:
+                 cutoff_hz: float = 10.0, priority_margin: float = 0.2,
+                 gamma: float = 0.5) -> None:
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        self.gamma = gamma
         self.mass = robot_mass
         self.lam = lam
         self.frictions = tuple(frictions)
@@ -87,11 +95,15 @@ class OnlineEstimator:
         self.priority = PriorityOrder(margin=priority_margin)
         self.order: tuple[int, ...] = tuple(range(n))
         self.force = np.zeros(3)
+        self.force_cm = np.zeros(3)
+        self.force_imp = np.zeros(3)
         self.in_contact = np.zeros(n, bool)
 
     def update(self, t: float, com: np.ndarray, com_vel: np.ndarray, pivot_xy: np.ndarray,
                tracking_error: float, foot_xy: np.ndarray, box_positions: np.ndarray,
-               box_velocities: np.ndarray, box_half_sizes: np.ndarray) -> np.ndarray:
+               box_velocities: np.ndarray, box_half_sizes: np.ndarray,
+               foot_jacobian: np.ndarray | None = None,
+               pd_torque: np.ndarray | None = None) -> np.ndarray:
         """One planner tick: force estimate, contact detection and window recording.
 
         Args:
@@ -105,6 +117,8 @@ class OnlineEstimator:
             box_velocities: Perceived box linear velocities (n, 3) [m/s].
             box_half_sizes: Half footprint extents (n, 2) along the box's own axes, taken as
                 axis-aligned here (the probed boxes are not turned) [m].
+            foot_jacobian: Swing-foot position Jacobian w.r.t. the swing motors (3, 5).
+            pd_torque: Swing-leg joint PD torque, feed-forward excluded (5,) [N·m].
 
         Returns:
             The estimated force on the box being touched, world frame (3,) [N].
@@ -115,7 +129,11 @@ class OnlineEstimator:
                            self.mass * self.lam ** 2 * (com[1] - pivot_xy[1]),
                            self.mass * G])
         f_ext = self.mass * acc - ground + np.array([0.0, 0.0, self.mass * G])
-        self.force = -f_ext
+        self.force_cm = -f_ext
+        if foot_jacobian is not None and pd_torque is not None:
+            jjt = foot_jacobian @ foot_jacobian.T
+            self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
+        self.force = self.gamma * self.force_cm + (1.0 - self.gamma) * self.force_imp
         for i, detector in enumerate(self.detectors):
             gap = np.maximum(np.abs(foot_xy - box_positions[i, :2]) - box_half_sizes[i], 0.0)
             distance = float(np.hypot(gap[0], gap[1]))

@@ -40,6 +40,7 @@ class LegIndex:
     spring_qpos: np.ndarray  # (2,)
     knee_qpos: int
     tarsus_qpos: int
+    tarsus_dof: int
     foot_body: int
     foot_geom: int
     foot_joint_id: int
@@ -81,6 +82,7 @@ class CassieIndex:
                 spring_qpos=np.array([j.qposadr[0] for j in spr]),
                 knee_qpos=int(model.joint(f"{side}-knee").qposadr[0]),
                 tarsus_qpos=int(model.joint(f"{side}-tarsus").qposadr[0]),
+                tarsus_dof=int(model.joint(f"{side}-tarsus").dofadr[0]),
                 foot_body=foot_body,
                 foot_geom=foot_geom,
                 foot_joint_id=int(model.joint(f"{side}-foot").id),
