@@ -21,7 +21,8 @@ def test_centroidal_force_is_zero_on_the_nominal_pendulum():
         t = k * dt
         p = 0.02 * np.cosh(LAM * t)
         v = 0.02 * LAM * np.sinh(LAM * t)
-        f = _feed(est, t, np.array([p, 0.0, 0.85]), np.array([v, 0.0, 0.0]), pivot)
+        _feed(est, t, np.array([p, 0.0, 0.85]), np.array([v, 0.0, 0.0]), pivot)
+    f = est.force_cm
     assert abs(f[0]) < 0.05 * MASS * LAM**2 * 0.02 * np.cosh(LAM * 0.4)
     assert abs(f[2]) < 1e-6
 
@@ -32,9 +33,21 @@ def test_an_unexplained_push_shows_up_as_a_force_on_the_box():
     accel = -0.6  # the COM decelerates although it sits over the pivot: something pushes back
     for k in range(500):
         t = k * dt
-        f = _feed(est, t, np.array([0.0, 0.0, 0.85]), np.array([accel * t, 0.0, 0.0]),
-                  np.zeros(2))
-    np.testing.assert_allclose(f[0], -MASS * accel, rtol=0.05)  # force on the box, along +x
+        _feed(est, t, np.array([0.0, 0.0, 0.85]), np.array([accel * t, 0.0, 0.0]), np.zeros(2))
+    # Force on the box, along +x.
+    np.testing.assert_allclose(est.force_cm[0], -MASS * accel, rtol=0.05)
+
+
+def test_impedance_force_balances_the_pd_torque_and_blends():
+    est = OnlineEstimator(MASS, LAM, [0.5], gamma=0.25)
+    jac = np.hstack((np.diag([0.5, 1.0, 2.0]), np.zeros((3, 2))))
+    tau = np.array([1.0, 2.0, 3.0, 0.0, 0.0])
+    est.update(0.0, np.array([0.0, 0.0, 0.85]), np.zeros(3), np.zeros(2), 0.0,
+               np.array([-5.0, 0.0]), np.array([[1.0, 0.0, 0.15]]), np.zeros((1, 3)),
+               np.array([[0.15, 0.15]]), jac, tau)
+    # Jᵀ f = τ on the leg's joints: f = (J Jᵀ)⁻¹ J τ.
+    np.testing.assert_allclose(est.force_imp, [2.0, 2.0, 1.5])
+    np.testing.assert_allclose(est.force, 0.25 * est.force_cm + 0.75 * est.force_imp)
 
 
 def test_no_samples_gives_unknown_masses_and_keeps_the_box_first():
