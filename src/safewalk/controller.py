@@ -323,7 +323,8 @@ class WalkingController:
         pd_torque = (self.tau - self.tau_ff)[5 * swing:5 * swing + 5]
         self.estimator.update(data.time, kin.com, com_vel, kin.ankle_pos[self.gait.stance][:2],
                               self._swing_error, front, boxes.positions, boxes.velocities,
-                              boxes.half_sizes, jac, pd_torque)
+                              boxes.half_sizes, jac, pd_torque,
+                              target.box if target.phase in ("kick", "settle") else None)
         if target.phase == "kick":
             self._estimating_box = target.box
         elif self._estimating_box is not None and (target.box != self._estimating_box

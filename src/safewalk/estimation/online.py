@@ -103,7 +103,8 @@ class OnlineEstimator:
                tracking_error: float, foot_xy: np.ndarray, box_positions: np.ndarray,
                box_velocities: np.ndarray, box_half_sizes: np.ndarray,
                foot_jacobian: np.ndarray | None = None,
-               pd_torque: np.ndarray | None = None) -> np.ndarray:
+               pd_torque: np.ndarray | None = None,
+               probed_box: int | None = None) -> np.ndarray:
         """One planner tick: force estimate, contact detection and window recording.
 
         Args:
@@ -119,6 +120,8 @@ class OnlineEstimator:
                 axis-aligned here (the probed boxes are not turned) [m].
             foot_jacobian: Swing-foot position Jacobian w.r.t. the swing motors (3, 5).
             pd_torque: Swing-leg joint PD torque, feed-forward excluded (5,) [N·m].
+            probed_box: The box being probed (kick or settle); only its contact is detected
+                and recorded (a touch while walking past is not a measurement), None for none.
 
         Returns:
             The estimated force on the box being touched, world frame (3,) [N].
@@ -135,6 +138,12 @@ class OnlineEstimator:
             self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
         self.force = self.gamma * self.force_cm + (1.0 - self.gamma) * self.force_imp
         for i, detector in enumerate(self.detectors):
+            if i != probed_box:
+                self.in_contact[i] = False
+                detector.reset()
+                self.recorder.update(i, False, t, self.force, box_velocities[i, :2],
+                                     box_acc[i, :2])
+                continue
             gap = np.maximum(np.abs(foot_xy - box_positions[i, :2]) - box_half_sizes[i], 0.0)
             distance = float(np.hypot(gap[0], gap[1]))
             speed = float(np.hypot(box_velocities[i, 0], box_velocities[i, 1]))
