@@ -56,3 +56,21 @@ def test_no_samples_gives_unknown_masses_and_keeps_the_box_first():
     assert all(not e.known for e in estimates.by_method.values())
     assert not estimates.best.known
     assert set(est.order) == {0, 1}
+
+
+def test_residual_recovers_a_known_contact_force():
+    from safewalk.estimation.online import contact_force_from_residual
+
+    rng = np.random.default_rng(4)
+    n = 12
+    a = rng.normal(size=(n, n))
+    mass = a @ a.T + n * np.eye(n)
+    qacc, bias, applied = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    constraints = rng.normal(size=(5, n))
+    foot = rng.normal(size=(3, n))
+    f_true = np.array([30.0, -12.0, 4.0])
+    lam = rng.normal(size=5)
+    # Choose the applied forces so that M q̈ + c = applied + J_hᵀ λ + J_footᵀ f holds.
+    applied = mass @ qacc + bias - constraints.T @ lam - foot.T @ f_true
+    f = contact_force_from_residual(mass, qacc, bias, applied, constraints, foot)
+    np.testing.assert_allclose(f, f_true, atol=1e-9)

@@ -33,7 +33,11 @@ import mujoco
 import numpy as np
 
 from safewalk.config import ControllerConfig
-from safewalk.estimation.online import OnlineEstimator
+from safewalk.estimation.online import (
+    DerivativeFilter,
+    OnlineEstimator,
+    contact_force_from_residual,
+)
 from safewalk.estimation.probe import ProbePlanner, ProbeTarget
 from safewalk.gait.hlip import HlipModel, lip_flow, lqr_gain, p1_orbit, p2_orbit
 from safewalk.gait.swing import SwingTrajectory, poke_profile
@@ -75,6 +79,8 @@ TOUCH_THRESHOLD = 10.0
 IK_RCOND = 1e-4
 FF_RCOND_SINGLE = 1e-6
 FF_RCOND_DOUBLE = 1e-3
+# Low-pass cut-off of the joint accelerations of the inverse-dynamics force estimate [Hz].
+ACCELERATION_CUTOFF_HZ = 40.0
 # Foot centre to the front end of the line foot: capsule half-length 0.08 + radius [m].
 FOOT_FRONT_OFFSET = 0.08 + FOOT_RADIUS
 # Swing phases between which a probing poke leaves and rejoins the swing path.
@@ -199,6 +205,10 @@ class WalkingController:
         self.estimator = (OnlineEstimator(self.index.mass, self.hlip.lam, box_frictions)
                           if probe is not None else None)
         self._estimating_box: int | None = None
+        self._mass_matrix = np.zeros((self.model.nv, self.model.nv))
+        # Joint accelerations for the inverse-dynamics force estimate: filtered velocity
+        # differences at the planner rate (cut-off in ACCELERATION_CUTOFF_HZ).
+        self._qacc_filter = DerivativeFilter(self.index.robot_nv, ACCELERATION_CUTOFF_HZ)
         self._swing_error = 0.0
         self.probe_target: ProbeTarget | None = None
         self._kick_step: int | None = None  # step count of the swing that is the kick
@@ -321,10 +331,23 @@ class WalkingController:
         slope = (kin.rigid_map(knee + 1e-4) - kin.rigid_map(knee - 1e-4)) / 2e-4
         jac[:, 3] += slope * kin.foot_jac_pos[swing][:, leg.tarsus_dof]
         pd_torque = (self.tau - self.tau_ff)[5 * swing:5 * swing + 5]
+        # Inverse-dynamics residual on the robot's own dofs, from its own model and commands.
+        n = self.index.robot_nv
+        qacc = self._qacc_filter.update(data.time, data.qvel[:n])
+        probing = target.phase in ("kick", "settle")
+        foot_force = None
+        if probing:
+            mujoco.mj_fullM(self.model, data, self._mass_matrix)
+            applied = data.qfrc_actuator[:n] + data.qfrc_passive[:n]
+            constraints = np.vstack((kin.loop_jac[:, :n],
+                                     kin.foot_contact_rows(self.gait.stance, True)[:, :n]))
+            foot_force = contact_force_from_residual(
+                self._mass_matrix[:n, :n], qacc, data.qfrc_bias[:n], applied, constraints,
+                kin.foot_jac_pos[swing][:, :n])
         self.estimator.update(data.time, kin.com, com_vel, kin.ankle_pos[self.gait.stance][:2],
                               self._swing_error, front, boxes.positions, boxes.velocities,
                               boxes.half_sizes, jac, pd_torque,
-                              target.box if target.phase in ("kick", "settle") else None)
+                              target.box if probing else None, foot_force)
         if target.phase == "kick":
             self._estimating_box = target.box
         elif self._estimating_box is not None and (target.box != self._estimating_box

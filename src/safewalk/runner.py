@@ -94,7 +94,7 @@ class Episode:
         self._floor = self.model.geom("floor").id
         self._robot_geom_list = self.scene.index.robot_geoms.tolist()
         self._box_geoms = box_geoms(self.model, self.scene.box_bodies)
-        # (box, blended estimate, true force, f_cm, f_imp), forces on the box [N].
+        # (box, true force, f_cm, f_imp, paper blend, inverse dynamics), forces on the box [N].
         self.force_samples: list[tuple[int, ...]] = []
         self._last_step_count = 0
         self.log: dict[str, list] = {k: [] for k in (
@@ -199,8 +199,9 @@ class Episode:
             # the robot on the box in contact, read after the completed step.
             true = robot_box_forces(self.model, d, self._robot_geom_list, self._box_geoms)
             box = int(np.argmax(estimator.in_contact))
-            self.force_samples.append((box, estimator.force.copy(), true[box].copy(),
-                                       estimator.force_cm.copy(), estimator.force_imp.copy()))
+            self.force_samples.append((box, true[box].copy(), estimator.force_cm.copy(),
+                                       estimator.force_imp.copy(), estimator.force_paper.copy(),
+                                       estimator.force_id.copy()))
         if tick % log_every == 0:
             yaw = quat_yaw(d.qpos[3:7])
             metrics.yaw_errors.append(_wrap(yaw - ctrl.heading))
@@ -287,15 +288,18 @@ class Episode:
     def _force_quality(self) -> dict[str, Any]:
         """Estimated vs true horizontal force on the touched box over the contact samples.
 
-        For the blend f̂ and its two parts f_cm, f_imp: mean absolute error of the horizontal
-        force and the correlation of each horizontal component with MuJoCo's contact force.
+        For the paper's parts f_cm and f_imp, their blend, and the inverse-dynamics estimate:
+        mean absolute error of the horizontal force and the correlation of each horizontal
+        component with MuJoCo's contact force, over the samples the controller flagged as
+        contact with the probed box.
         """
         if not self.force_samples:
             return {"n_samples": 0}
-        true = np.array([s[2][:2] for s in self.force_samples])
+        true = np.array([s[1][:2] for s in self.force_samples])
         out: dict[str, Any] = {"n_samples": len(self.force_samples),
                                "mean_true_n": true.mean(axis=0).tolist()}
-        for name, column in (("blend", 1), ("centroidal", 3), ("impedance", 4)):
+        for name, column in (("centroidal", 2), ("impedance", 3), ("paper_blend", 4),
+                             ("inverse_dynamics", 5)):
             est = np.array([s[column][:2] for s in self.force_samples])
             corr = [float(np.corrcoef(est[:, k], true[:, k])[0, 1])
                     if np.std(true[:, k]) > 0 and np.std(est[:, k]) > 0 else None

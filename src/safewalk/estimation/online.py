@@ -10,6 +10,13 @@ Centroidal estimate (the paper's f_cm): with the H-LIP's nominal ground force
 f_ground = (m λ² (c − p)_xy, m g) — the pendulum force through the pivot p that holds the COM
 c at constant height — Newton's law m c̈ = f_ground + f_ext − m g e_z gives the force of the
 environment on the robot f_ext = m c̈ − f_ground + m g e_z, and the force on the box is −f_ext.
+Inverse-dynamics estimate (better than both, the one the masses use by default): the residual of
+the robot's equations of motion r = M q̈ + c − τ_motor − τ_passive (robot dofs, q̈ from filtered
+joint velocities, all model quantities the controller owns; no contact force is read) is what
+the constraint and contact forces must supply. Projected on the null space Z of the loop-closure
+and stance-foot rows, the unknown constraint forces drop out and Zᵀ r = Zᵀ J_footᵀ f leaves the
+force f the swing foot receives, solved by least squares (`contact_force_from_residual`).
+
 Impedance estimate (the paper's f_imp): the swing leg's joint PD torque τ_PD (feed-forward
 excluded) is what the leg spends beyond its free motion; mapped to the foot with the leg's
 foot Jacobian J (3 × 5, the knee column including the tarsus it drives), the foot pushes on its
@@ -33,8 +40,39 @@ METHODS = ("paper", "batch", "impulse")
 BEST_METHOD = "impulse"
 
 
-class _DerivativeFilter:
-    """Causal derivative of a vector signal through a first-order low-pass [unit/s]."""
+def contact_force_from_residual(mass_matrix: np.ndarray, qacc: np.ndarray, bias: np.ndarray,
+                                applied: np.ndarray, constraint_jac: np.ndarray,
+                                foot_jac: np.ndarray) -> np.ndarray:
+    """Force the environment exerts on the swing foot, from the equations of motion.
+
+    M q̈ + c = τ_applied + J_hᵀ λ + J_footᵀ f with unknown constraint forces λ (loops, stance
+    foot). With Z an orthonormal basis of null(J_h): Zᵀ (M q̈ + c − τ_applied) = (J_foot Z)ᵀ f,
+    solved for f in the least-squares sense.
+
+    Args:
+        mass_matrix: Joint-space inertia M of the robot (n, n).
+        qacc: Joint accelerations q̈ (n,).
+        bias: Coriolis, centrifugal and gravity forces c (n,).
+        applied: Known applied generalised forces: motors and passive springs/dampers (n,).
+        constraint_jac: Rows J_h of the constraints with unknown forces (m, n).
+        foot_jac: Position Jacobian of the swing-foot point (3, n).
+
+    Returns:
+        f, the force on the foot, world frame (3,) [N]; the force on the box is −f.
+    """
+    q, _ = np.linalg.qr(constraint_jac.T, mode="complete")
+    basis = q[:, constraint_jac.shape[0]:]
+    residual = mass_matrix @ qacc + bias - applied
+    return np.linalg.lstsq((foot_jac @ basis).T, basis.T @ residual, rcond=1e-4)[0]
+
+
+class DerivativeFilter:
+    """Causal derivative of a vector signal through a first-order low-pass [unit/s].
+
+    Args:
+        size: Length of the signal vector.
+        cutoff_hz: Cut-off of the low-pass applied before differencing [Hz].
+    """
 
     def __init__(self, size: int, cutoff_hz: float) -> None:
         self.tau = 1.0 / (2.0 * np.pi * cutoff_hz)
@@ -43,6 +81,7 @@ class _DerivativeFilter:
         self.derivative = np.zeros(size)
 
     def update(self, t: float, value: np.ndarray) -> np.ndarray:
+        """Add a sample at time t [s]; return the current derivative estimate."""
         if self._time is None:
             self._value = np.array(value, float)
         elif t > self._time:
@@ -87,16 +126,18 @@ class OnlineEstimator:
         self.lam = lam
         self.frictions = tuple(frictions)
         n = len(self.frictions)
-        self._com_acc = _DerivativeFilter(3, cutoff_hz)
-        self._box_acc = _DerivativeFilter(3 * n, cutoff_hz)
+        self._com_acc = DerivativeFilter(3, cutoff_hz)
+        self._box_acc = DerivativeFilter(3 * n, cutoff_hz)
         self.detectors = [ContactDetector() for _ in range(n)]
         self.recorder = WindowRecorder()
         self.estimates: dict[int, BoxEstimates] = {}
         self.priority = PriorityOrder(margin=priority_margin)
         self.order: tuple[int, ...] = tuple(range(n))
         self.force = np.zeros(3)
+        self.force_paper = np.zeros(3)
         self.force_cm = np.zeros(3)
         self.force_imp = np.zeros(3)
+        self.force_id = np.zeros(3)
         self.in_contact = np.zeros(n, bool)
 
     def update(self, t: float, com: np.ndarray, com_vel: np.ndarray, pivot_xy: np.ndarray,
@@ -104,7 +145,8 @@ class OnlineEstimator:
                box_velocities: np.ndarray, box_half_sizes: np.ndarray,
                foot_jacobian: np.ndarray | None = None,
                pd_torque: np.ndarray | None = None,
-               probed_box: int | None = None) -> np.ndarray:
+               probed_box: int | None = None,
+               foot_force_id: np.ndarray | None = None) -> np.ndarray:
         """One planner tick: force estimate, contact detection and window recording.
 
         Args:
@@ -122,6 +164,9 @@ class OnlineEstimator:
             pd_torque: Swing-leg joint PD torque, feed-forward excluded (5,) [N·m].
             probed_box: The box being probed (kick or settle); only its contact is detected
                 and recorded (a touch while walking past is not a measurement), None for none.
+            foot_force_id: Inverse-dynamics force on the swing foot (3,) [N]
+                (:func:`contact_force_from_residual`); when given, the recorded force is its
+                reaction on the box, else the paper's blend.
 
         Returns:
             The estimated force on the box being touched, world frame (3,) [N].
@@ -136,7 +181,12 @@ class OnlineEstimator:
         if foot_jacobian is not None and pd_torque is not None:
             jjt = foot_jacobian @ foot_jacobian.T
             self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
-        self.force = self.gamma * self.force_cm + (1.0 - self.gamma) * self.force_imp
+        self.force_paper = self.gamma * self.force_cm + (1.0 - self.gamma) * self.force_imp
+        if foot_force_id is not None:
+            self.force_id = -np.asarray(foot_force_id, float)
+            self.force = self.force_id
+        else:
+            self.force = self.force_paper
         for i, detector in enumerate(self.detectors):
             if i != probed_box:
                 self.in_contact[i] = False

@@ -104,6 +104,12 @@ class CassieIndex:
         )
         self.foot_geoms = np.array([leg.foot_geom for leg in self.legs])
         self.mass = float(model.body_subtreemass[self.pelvis_body])
+        # The robot's dofs come first (the scene adds boxes after it): 0 .. robot_nv - 1.
+        robot_dofs = [i for i in range(model.nv)
+                      if model.jnt_bodyid[model.dof_jntid[i]] in self.robot_bodies]
+        self.robot_nv = len(robot_dofs)
+        if robot_dofs != list(range(self.robot_nv)):
+            raise RuntimeError("expected the robot's dofs to come first and be contiguous")
         self.home_key = model.key(HOME_KEYFRAME).id
 
     def _subtree(self, root: int) -> frozenset[int]:
