@@ -211,6 +211,7 @@ class WalkingController:
         self._qacc_filter = DerivativeFilter(self.index.robot_nv, ACCELERATION_CUTOFF_HZ)
         self._swing_error = 0.0
         self.probe_target: ProbeTarget | None = None
+        self.probe_done_time: float | None = None
         self._kick_step: int | None = None  # step count of the swing that is the kick
         self._poke_reach = np.zeros(2)
         self._probe_steps_seen = 0
@@ -367,6 +368,7 @@ class WalkingController:
         self.probe_target = target
         self._estimate(data, com_vel, boxes, target)
         if target.phase == "done":
+            self.probe_done_time = data.time
             self.navigator.restart(data.time, pelvis)
             return self.navigator.desired_velocity(data.time, pelvis, self.heading)
         return self.navigator.velocity_toward(data.time, pelvis, self.heading, target.standoff)

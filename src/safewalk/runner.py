@@ -249,6 +249,7 @@ class Episode:
             "mass_estimates_kg": self._mass_estimates(),
             "mass_estimates_by_method": self._mass_estimates_by_method(),
             "force_estimate": self._force_quality(),
+            "probe_done_time_s": self.controller.probe_done_time,
             "true_masses_kg": {o.name: o.mass_kg for o in scenario.obstacles},
             "obstacle_displacement_m": displacement,
             "saturation_fraction": metrics.saturated_ticks / max(metrics.ticks, 1),
