@@ -218,6 +218,43 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_estimate(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    if not scenario.obstacles:
+        raise _UsageError(f"scenario {scenario.name!r} has no obstacles to estimate")
+    default = Path("results") / f"{scenario.name}-estimate"
+    out_dir = Path(args.out) if args.out is not None else default
+    if out_dir.exists() and not out_dir.is_dir():
+        raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    from safewalk.analysis import estimation
+
+    result = _call_stack(estimation.estimate_masses, scenario, seed=args.seed)
+    estimation.write_estimation(result, out_dir)
+    print(f"status: {result['status']}")
+    print(f"priority (highest first): {', '.join(result['priority'])}")
+    for name, box in result["boxes"].items():
+        parts = []
+        for method, points in box["estimates"].items():
+            last = points[-1]
+            mass = "unknown" if last["mass_kg"] is None else f"{last['mass_kg']:.2f} kg"
+            parts.append(f"{method} {mass}")
+        print(f"{name}: true {box['true_mass_kg']:.2f} kg, {box['n_samples']} samples; "
+              + ("; ".join(parts) if parts else "no contact"))
+    print(f"results: {out_dir}")
+    return 0
+
+
+def _add_estimate(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "estimate", help="probe the boxes and plot the mass estimates (the paper's Fig. 5)")
+    _add_scenario_arguments(parser)
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory (default: results/<scenario>-estimate)")
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
+                        help="random seed for perception noise (default: 0)")
+    parser.set_defaults(handler=_cmd_estimate)
+
+
 def _add_run(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("run", help="run one closed-loop episode and write its results")
     _add_scenario_arguments(parser)
@@ -256,6 +293,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 _COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_run,
+    _add_estimate,
     _add_scenario,
     _add_bench,
 )
