@@ -16,7 +16,11 @@ def test_visits_nearest_box_first_with_the_leg_on_its_side():
     # Standoff: the right foot (pelvis − foot offset) lined up on the box centre, the foot
     # `standoff` in front of the near face at x = 0.85.
     np.testing.assert_allclose(target.standoff, [0.85 - cfg.standoff, -0.4 + cfg.foot_offset])
+    # Far off laterally: first a transit point behind the standoff.
+    np.testing.assert_allclose(target.goal, target.standoff - [cfg.transit_backoff, 0.0])
     assert target.kick_leg is None  # no kick while approaching
+    lined_up = planner.update(np.array([0.0, -0.27]), BOXES, HALF, step_completed=False)
+    np.testing.assert_allclose(lined_up.goal, lined_up.standoff)
 
 
 def test_kicks_after_dwelling_then_settles_then_moves_on():

@@ -195,6 +195,11 @@ class ProbeConfig:
         dwell_steps: Steps to spend at the standoff before kicking (the gait settles) [-].
         settle_steps: Steps in place after the kick while the box comes to rest [-].
         foot_offset: Lateral offset of a foot from the pelvis in the nominal gait [m].
+        transit_backoff: While the lateral offset to a standoff exceeds
+            ``transit_lateral_tolerance``, the robot heads for a point this far behind it
+            (sideways stepping drifts forward; measured: 0.2 m over 1 s into the boxes) [m].
+        transit_lateral_tolerance: Lateral offset below which the robot heads for the standoff
+            itself [m].
     """
 
     enabled: bool = False
@@ -206,6 +211,8 @@ class ProbeConfig:
     dwell_steps: int = 4
     settle_steps: int = 4
     foot_offset: float = 0.135
+    transit_backoff: float = 0.25
+    transit_lateral_tolerance: float = 0.10
 
     def __post_init__(self) -> None:
         _check_positive("probe", standoff=self.standoff, kick_depth=self.kick_depth,

@@ -371,7 +371,7 @@ class WalkingController:
             self.probe_done_time = data.time
             self.navigator.restart(data.time, pelvis)
             return self.navigator.desired_velocity(data.time, pelvis, self.heading)
-        return self.navigator.velocity_toward(data.time, pelvis, self.heading, target.standoff)
+        return self.navigator.velocity_toward(data.time, pelvis, self.heading, target.goal)
 
     def _start_swing(self, data: mujoco.MjData, com_xy: np.ndarray) -> None:
         swing = 1 - self.gait.stance

@@ -29,7 +29,9 @@ class ProbeTarget:
     """What the controller should do this tick.
 
     Attributes:
-        standoff: Pelvis position to walk to, world x, y [m] (None when probing is over).
+        standoff: Pelvis position for the probe, world x, y [m] (None when probing is over).
+        goal: Where to walk now: the standoff, or a transit point behind it while the
+            lateral offset is large (None when probing is over).
         kick_leg: Leg whose next swing is the kick (0 left, 1 right), or None.
         kick_target: Foot-centre target of that kick, world x, y [m], or None.
         box: Index of the box being probed, or None.
@@ -37,6 +39,7 @@ class ProbeTarget:
     """
 
     standoff: np.ndarray | None
+    goal: np.ndarray | None
     kick_leg: int | None
     kick_target: np.ndarray | None
     box: int | None
@@ -101,7 +104,7 @@ class ProbePlanner:
             distance = np.linalg.norm(box_positions[:, :2] - pelvis, axis=1)
             self._order = [int(i) for i in np.argsort(distance)]
         if self.done:
-            return ProbeTarget(None, None, None, None, "done")
+            return ProbeTarget(None, None, None, None, None, "done")
         box = self._order[self._current]
         if self.phase == "approach":
             # Re-plan while approaching (the box may have been nudged); freeze at the kick.
@@ -120,7 +123,14 @@ class ProbePlanner:
             self._enter("approach")
             return self.update(pelvis, box_positions, box_half_depths, False)
         kick = self.phase == "kick"
-        return ProbeTarget(standoff, leg if kick else None, target if kick else None, box,
+        goal = standoff
+        if self.phase == "approach":
+            # Cross over laterally well behind the boxes: sideways stepping drifts forward, and
+            # a drift at the standoff's depth walks into them.
+            lateral = self._local(standoff - pelvis)[1]
+            if abs(lateral) > self.config.transit_lateral_tolerance:
+                goal = standoff - self._world(np.array([self.config.transit_backoff, 0.0]))
+        return ProbeTarget(standoff, goal, leg if kick else None, target if kick else None, box,
                            self.phase)
 
     def kick_finished(self) -> None:
