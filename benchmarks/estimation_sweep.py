@@ -58,6 +58,8 @@ def _run(job: tuple[int, dict]) -> dict:
                               for m in METHODS}
     fq = s["force_estimate"]
     out["force_mae_n"] = {k: v["mae_n"] for k, v in fq.items() if isinstance(v, dict)}
+    out["force_corr"] = {k: v["correlation_xy"] for k, v in fq.items() if isinstance(v, dict)}
+    out["best_gamma"] = fq.get("best_gamma")
     return out
 
 
@@ -92,8 +94,15 @@ def main() -> None:
         print(f"{m:8} median |relative error| {med:.1%} over {known} estimates")
     for part in ("centroidal", "impedance", "paper_blend", "inverse_dynamics"):
         maes = [r["force_mae_n"][part] for r in results if part in r["force_mae_n"]]
+        corr = [c for r in results if part in r["force_corr"] for c in r["force_corr"][part]
+                if c is not None]
         if maes:
-            print(f"force {part:16} median MAE {statistics.median(maes):.1f} N")
+            print(f"force {part:16} median MAE {statistics.median(maes):5.1f} N, "
+                  f"median correlation (x and y) {statistics.median(corr):.2f}")
+    gammas = [r["best_gamma"] for r in results if r["best_gamma"] is not None]
+    if gammas:
+        print(f"best paper blend weight gamma: median {statistics.median(gammas):.2f} "
+              f"(range {min(gammas):.2f}-{max(gammas):.2f})")
 
 
 if __name__ == "__main__":

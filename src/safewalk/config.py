@@ -223,6 +223,26 @@ class ProbeConfig:
 
 
 @dataclass(frozen=True)
+class EstimationConfig:
+    """Interaction-force and mass estimation (``safewalk.estimation.online``).
+
+    Attributes:
+        gamma: Blend of the paper's force estimate, f̂ = γ f_cm + (1 − γ) f_imp [-].
+        force_scale: Calibration factor on the force the mass estimators use, found with known
+            boxes by ``python benchmarks/calibrate_force.py`` (DESIGN.md 2: a force bias passes
+            straight into the mass) [-].
+    """
+
+    gamma: float = 0.5
+    force_scale: float = 1.263
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError("controller.estimation.gamma must be in [0, 1]")
+        _check_positive("estimation", force_scale=self.force_scale)
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """All controller parameters (the scenario's ``[controller]`` table)."""
 
@@ -233,3 +253,4 @@ class ControllerConfig:
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     rates: RatesConfig = field(default_factory=RatesConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)

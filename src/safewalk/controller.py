@@ -202,7 +202,9 @@ class WalkingController:
             raise ValueError("probing needs a box observer")
         self.probe = probe
         self.box_observer = box_observer
-        self.estimator = (OnlineEstimator(self.index.mass, self.hlip.lam, box_frictions)
+        est = config.estimation
+        self.estimator = (OnlineEstimator(self.index.mass, self.hlip.lam, box_frictions,
+                                          gamma=est.gamma, force_scale=est.force_scale)
                           if probe is not None else None)
         self._estimating_box: int | None = None
         self._mass_matrix = np.zeros((self.model.nv, self.model.nv))

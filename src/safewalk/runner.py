@@ -307,6 +307,15 @@ class Episode:
                     for k in range(2)]
             out[name] = {"mae_n": float(np.linalg.norm(est - true, axis=1).mean()),
                          "correlation_xy": corr, "mean_est_n": est.mean(axis=0).tolist()}
+        # The blend weight γ of the paper's estimate that fits this run best (grid search on
+        # the mean absolute error), so γ can be chosen from data rather than guessed.
+        f_cm = np.array([s[2][:2] for s in self.force_samples])
+        f_imp = np.array([s[3][:2] for s in self.force_samples])
+        grid = np.linspace(0.0, 1.0, 21)
+        maes = [float(np.linalg.norm(g * f_cm + (1 - g) * f_imp - true, axis=1).mean())
+                for g in grid]
+        out["best_gamma"] = float(grid[int(np.argmin(maes))])
+        out["best_gamma_mae_n"] = min(maes)
         return out
 
     def write_log(self, path: pathlib.Path) -> None:

@@ -114,14 +114,19 @@ class OnlineEstimator:
         frictions: Box–floor μ per box (known to the controller).
         cutoff_hz: Low-pass cutoff of the COM and box accelerations [Hz].
         priority_margin: Relative mass margin before two boxes swap priority.
+        gamma: Blend weight of the paper's estimate f̂ = γ f_cm + (1 − γ) f_imp.
+        force_scale: Calibration factor applied to the force the mass estimators record.
     """
 
     def __init__(self, robot_mass: float, lam: float, frictions: Sequence[float],
                  cutoff_hz: float = 10.0, priority_margin: float = 0.2,
-                 gamma: float = 0.5) -> None:
+                 gamma: float = 0.5, force_scale: float = 1.0) -> None:
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        if not force_scale > 0.0:
+            raise ValueError(f"force_scale must be > 0, got {force_scale!r}")
         self.gamma = gamma
+        self.force_scale = force_scale
         self.mass = robot_mass
         self.lam = lam
         self.frictions = tuple(frictions)
@@ -199,8 +204,8 @@ class OnlineEstimator:
             speed = float(np.hypot(box_velocities[i, 0], box_velocities[i, 1]))
             active = detector.update(t, tracking_error, speed, distance)
             self.in_contact[i] = active
-            self.recorder.update(i, active, t, self.force, box_velocities[i, :2],
-                                 box_acc[i, :2])
+            self.recorder.update(i, active, t, self.force_scale * self.force,
+                                 box_velocities[i, :2], box_acc[i, :2])
         return self.force
 
     def finish_box(self, box: int) -> BoxEstimates:
