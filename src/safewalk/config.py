@@ -227,13 +227,15 @@ class EstimationConfig:
     """Interaction-force and mass estimation (``safewalk.estimation.online``).
 
     Attributes:
-        gamma: Blend of the paper's force estimate, f̂ = γ f_cm + (1 − γ) f_imp [-].
+        gamma: Blend of the paper's force estimate, f̂ = γ f_cm + (1 − γ) f_imp [-]; 0.3 is
+            the median best fit over 20 random probing runs (range 0.15–0.45,
+            ``benchmarks/estimation_sweep.py``).
         force_scale: Calibration factor on the force the mass estimators use, found with known
             boxes by ``python benchmarks/calibrate_force.py`` (DESIGN.md 2: a force bias passes
             straight into the mass) [-].
     """
 
-    gamma: float = 0.5
+    gamma: float = 0.3
     force_scale: float = 1.263
 
     def __post_init__(self) -> None:
