@@ -39,11 +39,18 @@ from safewalk.estimation.online import (
     contact_force_from_residual,
 )
 from safewalk.estimation.probe import ProbePlanner, ProbeTarget
-from safewalk.gait.hlip import HlipModel, lip_flow, lqr_gain, p1_orbit, p2_orbit
+from safewalk.gait.hlip import (
+    HlipModel,
+    StepPlanner,
+    lqr_gain,
+    mid_stance_offset,
+    p1_orbit,
+    p2_orbit,
+)
 from safewalk.gait.swing import SwingTrajectory, poke_profile
 from safewalk.navigation import Navigator
 from safewalk.robot.cassie import FOOT_RADIUS
-from safewalk.robot.kinematics import CassieKinematics, quat_error, quat_yaw, yaw_quat
+from safewalk.robot.kinematics import CassieKinematics, quat_error, yaw_quat
 from safewalk.wbc.kernels import joint_pd_nb, wbc_solve_nb
 from safewalk.world.scene import Scene
 
@@ -146,6 +153,7 @@ class WalkingController:
         hc = config.hlip
         self.hlip = HlipModel(hc.z0, hc.t_ssp, hc.t_dsp)
         self.gain = lqr_gain(self.hlip, q=hc.lqr_q, r=hc.lqr_r)
+        self._stepping = StepPlanner(self.hlip, self.gain)
         # Orbits are linear in (velocity, width): tabulate the unit responses once instead of
         # solving the 2x2 fixed-point systems every planner tick.
         self._p1_unit = p1_orbit(self.hlip, 1.0)[0]
@@ -230,11 +238,10 @@ class WalkingController:
         stance = self.gait.stance
         pivot = self.kin.ankle_pos[stance]
         self._shift_from = self.kin.com.copy()
-        # Mid-stance of the right-foot stance on the in-place P2 orbit: flow x_a back half a
-        # step (x_a ends the right stance). The sagittal offset is zero at mid-stance.
-        x_a = p2_orbit(self.hlip, 0.0, self.config.hlip.step_width)[0]
-        p_mid, _ = lip_flow(x_a[0], x_a[1], -0.5 * self.hlip.t_ssp, self.hlip.lam)
-        if stance == LEFT:
+        # Mid-stance of the first stance on the in-place P2 orbit (the function gives the left
+        # stance's offset; the right stance's is its mirror). Sagittal offset zero.
+        p_mid = mid_stance_offset(self.hlip, self.config.hlip.step_width)
+        if stance == RIGHT:
             p_mid = -p_mid
         offset = self._to_world(np.array([0.0, float(p_mid)]))
         ground = FLOOR_HEIGHT
@@ -477,9 +484,8 @@ class WalkingController:
         side = 0 if swing == LEFT else 1
         x_lat = vel_y * self._p2_velocity[side] + width * self._p2_width[side]
         u_lat = vel_y * period + (width if swing == LEFT else -width)
-        k0, k1 = self.gain
-        step_x = vel_x * period + k0 * (p_pre_x - x_star[0]) + k1 * (v_pre_x - x_star[1])
-        step_y = u_lat + k0 * (p_pre_y - x_lat[0]) + k1 * (v_pre_y - x_lat[1])
+        step_x = self._stepping.step((p_pre_x, v_pre_x), x_star, vel_x * period)
+        step_y = self._stepping.step((p_pre_y, v_pre_y), x_lat, u_lat)
         step_x = min(max(step_x, -hc.step_x_max), hc.step_x_max)
         if swing == LEFT:
             step_y = min(max(step_y, hc.step_y_min), hc.step_y_max)
@@ -543,8 +549,3 @@ class WalkingController:
         self.qdot_des = qdot[motors]
         self.tau_ff = tau_ff
         self.ik_rank = rank
-
-
-def pelvis_yaw(data: mujoco.MjData) -> float:
-    """Pelvis yaw [rad] from the free joint's quaternion."""
-    return quat_yaw(data.qpos[3:7])
