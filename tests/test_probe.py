@@ -69,3 +69,16 @@ def test_probe_config_rejects_bad_values():
         ProbeConfig(standoff=-0.1)
     with pytest.raises(ValueError, match="dwell_steps"):
         ProbeConfig(dwell_steps=-1)
+
+
+def test_an_unknown_box_is_poked_again_up_to_max_pokes():
+    cfg = ProbeConfig(dwell_steps=0, settle_steps=0, max_pokes=2)
+    probed = []
+    planner = ProbePlanner(cfg, on_probed=lambda box: probed.append(box) or False)
+    at = planner.update(np.array([0.0, -0.3]), BOXES, HALF, False).standoff
+    for _ in range(2):
+        assert planner.update(at, BOXES, HALF, step_completed=True).phase == "kick"
+        planner.kick_finished()
+        target = planner.update(at, BOXES, HALF, step_completed=True)
+    assert probed == [0, 0]  # poked twice, never known
+    assert target.box == 1 and planner.poke_count(0) == 2

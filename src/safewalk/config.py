@@ -200,6 +200,12 @@ class ProbeConfig:
             (sideways stepping drifts forward; measured: 0.2 m over 1 s into the boxes) [m].
         transit_lateral_tolerance: Lateral offset below which the robot heads for the standoff
             itself [m].
+        max_pokes: Pokes per box at most; a box whose mass is still unknown after a poke (it
+            did not slide) is poked again [-]. Measured: a second poke with a 33 % longer reach
+            on two unmoved 15 kg boxes (μ 0.54, 0.58) threw the robot over in both runs, so the
+            default is one poke.
+        repoke_reach_gain: Each further poke's reach cap is max_reach (1 + gain · pokes so
+            far) [-].
     """
 
     enabled: bool = False
@@ -213,11 +219,15 @@ class ProbeConfig:
     foot_offset: float = 0.135
     transit_backoff: float = 0.25
     transit_lateral_tolerance: float = 0.10
+    max_pokes: int = 1
+    repoke_reach_gain: float = 0.33
 
     def __post_init__(self) -> None:
         _check_positive("probe", standoff=self.standoff, kick_depth=self.kick_depth,
                         kick_apex_height=self.kick_apex_height,
                         position_tolerance=self.position_tolerance)
+        if self.max_pokes < 1 or self.repoke_reach_gain < 0:
+            raise ValueError("controller.probe.max_pokes must be >= 1 and repoke_reach_gain >= 0")
         if self.dwell_steps < 0 or self.settle_steps < 0:
             raise ValueError("controller.probe.dwell_steps and settle_steps must be >= 0")
 

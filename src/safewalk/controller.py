@@ -214,7 +214,8 @@ class WalkingController:
         self.estimator = (OnlineEstimator(self.index.mass, self.hlip.lam, box_frictions,
                                           gamma=est.gamma, force_scale=est.force_scale)
                           if probe is not None else None)
-        self._estimating_box: int | None = None
+        if probe is not None:
+            probe.on_probed = self._finish_box
         self._mass_matrix = np.zeros((self.model.nv, self.model.nv))
         # Joint accelerations for the inverse-dynamics force estimate: filtered velocity
         # differences at the planner rate (cut-off in ACCELERATION_CUTOFF_HZ).
@@ -327,9 +328,13 @@ class WalkingController:
         gait.step_time = 0.5 * self.hlip.t_ssp
         self._start_swing(data, com_xy)
 
+    def _finish_box(self, box: int) -> bool:
+        """Estimate a probed box's mass now; whether it is known (the box slid)."""
+        return self.estimator.finish_box(box).best.known
+
     def _estimate(self, data: mujoco.MjData, com_vel: np.ndarray, boxes: BoxView,
                   target: ProbeTarget) -> None:
-        """Feed the online estimator; close a box's estimate when its probe is over."""
+        """Feed the online estimator (the probe planner closes each box's estimate)."""
         kin, swing = self.kin, 1 - self.gait.stance
         # The foot's front end (capsule half-length plus radius along the foot line).
         front = kin.rigid_foot_pos[swing][:2] + FOOT_FRONT_OFFSET * kin.foot_line[swing][:2]
@@ -358,12 +363,6 @@ class WalkingController:
                               self._swing_error, front, boxes.positions, boxes.velocities,
                               boxes.half_sizes, jac, pd_torque,
                               target.box if probing else None, foot_force)
-        if target.phase == "kick":
-            self._estimating_box = target.box
-        elif self._estimating_box is not None and (target.box != self._estimating_box
-                                                   or target.phase == "done"):
-            self.estimator.finish_box(self._estimating_box)
-            self._estimating_box = None
 
     def _navigate(self, data: mujoco.MjData, com_vel: np.ndarray) -> np.ndarray:
         """Desired velocity: toward the probing standoff while probing, else the goal."""
@@ -393,7 +392,10 @@ class WalkingController:
             # the heading (the lateral placement is left to the stepping law).
             forward = np.array([self._heading_cos, self._heading_sin])
             reach = float(forward @ (target.kick_target - self.kin.rigid_foot_pos[swing][:2]))
-            self._poke_reach = forward * min(max(reach, 0.0), self.config.probe.max_reach)
+            probe_cfg = self.config.probe
+            cap = probe_cfg.max_reach * (1.0 + probe_cfg.repoke_reach_gain
+                                         * self.probe.poke_count(target.box))
+            self._poke_reach = forward * min(max(reach, 0.0), cap)
         self._swing = SwingTrajectory(
             start=self.kin.rigid_foot_pos[swing].copy(),
             apex_height=(self.config.probe.kick_apex_height if kick

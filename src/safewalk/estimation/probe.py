@@ -8,13 +8,16 @@ where to stand and, once there, where the kicking swing foot should go. Frames: 
 Per box: ``approach`` (walk to a standoff point in front of the near face, with the kicking
 foot lined up on the face centre) → ``kick`` (the next swing of the kicking leg is retargeted
 through the face, ``kick_depth`` past it, at the swing's low height) → ``settle`` (step in place
-for ``settle_steps`` steps while the box slides to rest) → ``done``. The controller reports
-the end of the kicking swing with :meth:`ProbePlanner.kick_finished`.
+for ``settle_steps`` steps while the box slides to rest) → ``done``, or, when the box did not
+slide (its mass is still unknown), back to ``approach`` for a stronger poke, up to
+``max_pokes``. The controller reports the end of the kicking swing with
+:meth:`ProbePlanner.kick_finished`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,14 +57,23 @@ class ProbePlanner:
         heading: Robot heading [rad]; the near face is the one facing it.
     """
 
-    def __init__(self, config: ProbeConfig, heading: float = 0.0) -> None:
+    def __init__(self, config: ProbeConfig, heading: float = 0.0,
+                 on_probed: Callable[[int], bool] | None = None) -> None:
         self.config = config
+        # Called when a box's settle phase ends; returns whether its mass is now known. An
+        # unknown box (the poke did not slide it) is poked again, up to ``max_pokes``.
+        self.on_probed = on_probed
+        self.pokes: dict[int, int] = {}
         self._c, self._s = math.cos(heading), math.sin(heading)
         self._order: list[int] | None = None
         self._current = 0
         self.phase = "approach"
         self._steps_in_phase = 0
         self._plan: tuple[np.ndarray, int, np.ndarray] | None = None
+
+    def poke_count(self, box: int) -> int:
+        """Pokes of ``box`` finished so far."""
+        return self.pokes.get(box, 0)
 
     @property
     def done(self) -> bool:
@@ -119,7 +131,10 @@ class ProbePlanner:
             elif self._steps_in_phase >= self.config.dwell_steps:
                 self._enter("kick")
         elif self.phase == "settle" and self._steps_in_phase >= self.config.settle_steps:
-            self._current += 1
+            self.pokes[box] = self.pokes.get(box, 0) + 1
+            known = self.on_probed(box) if self.on_probed is not None else True
+            if known or self.pokes[box] >= self.config.max_pokes:
+                self._current += 1
             self._enter("approach")
             return self.update(pelvis, box_positions, box_half_depths, False)
         kick = self.phase == "kick"
