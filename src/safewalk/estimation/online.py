@@ -17,8 +17,10 @@ the constraint and contact forces must supply. Projected on the null space Z of 
 and stance-foot rows, the unknown constraint forces drop out and Zᵀ r = Zᵀ J_footᵀ f leaves the
 force f the swing foot receives, solved by least squares (`contact_force_from_residual`).
 
-Impedance estimate (the paper's f_imp): the swing leg's joint PD torque τ_PD (feed-forward
-excluded) is what the leg spends beyond its free motion; mapped to the foot with the leg's
+Impedance estimate (the paper's f_imp, here from the joint side rather than with task-space
+gains K_p e + K_d ė + Λ ë, ``force.impedance_interaction_force``, whose gains this controller
+does not have): the swing leg's joint PD torque τ_PD (feed-forward excluded) is what the leg
+spends beyond its free motion; mapped to the foot with the leg's
 foot Jacobian J (3 × 5, the knee column including the tarsus it drives), the foot pushes on its
 surroundings with f_imp = (J Jᵀ)⁻¹ J τ_PD (the minimum-norm force that balances τ_PD). Blend:
 f̂ = γ f_cm + (1 − γ) f_imp.
@@ -31,7 +33,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safewalk.estimation.force import ContactDetector, WindowRecorder
+from safewalk.estimation.force import (
+    ContactDetector,
+    WindowRecorder,
+    blend,
+    centroidal_interaction_force,
+)
 from safewalk.estimation.mass import MassEstimate, estimate_from_samples
 from safewalk.estimation.priority import PriorityOrder
 
@@ -181,12 +188,11 @@ class OnlineEstimator:
         ground = np.array([self.mass * self.lam ** 2 * (com[0] - pivot_xy[0]),
                            self.mass * self.lam ** 2 * (com[1] - pivot_xy[1]),
                            self.mass * G])
-        f_ext = self.mass * acc - ground + np.array([0.0, 0.0, self.mass * G])
-        self.force_cm = -f_ext
+        self.force_cm = centroidal_interaction_force(self.mass, acc, ground, G)
         if foot_jacobian is not None and pd_torque is not None:
             jjt = foot_jacobian @ foot_jacobian.T
             self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
-        self.force_paper = self.gamma * self.force_cm + (1.0 - self.gamma) * self.force_imp
+        self.force_paper = blend(self.force_cm, self.force_imp, self.gamma)
         if foot_force_id is not None:
             self.force_id = -np.asarray(foot_force_id, float)
             self.force = self.force_id
