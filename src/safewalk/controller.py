@@ -530,7 +530,7 @@ class WalkingController:
         constraints = self._constraints_single
         constraints[0:10] = kin.loop_jac
         constraints[10:14] = kin.spring_jac
-        constraints[14:19] = kin.foot_contact_rows(stance, False)
+        kin.foot_contact_rows(stance, False, out=constraints[14:19])
         # Feed-forward in single support: all six stance-foot rows, i.e. the IK rows plus the
         # roll about the foot line; the stance toe is passive.
         roll_row = (kin.foot_line[stance] @ kin.foot_jac_rot[stance])[None, :]

@@ -35,7 +35,7 @@ class Navigator:
         self.start_time = start_time
         distance = float(np.linalg.norm(self.goal - self.start))
         self.duration = max(1.5 * distance / config.ref_speed, 1e-6)
-        self._command = np.zeros(2)
+        self._command = (0.0, 0.0)
         self._command_time: float | None = None
 
     def reference(self, t: float) -> np.ndarray:
@@ -85,16 +85,22 @@ class Navigator:
         return self._limit(t, self.config.kp * (self.reference(t) - position), heading)
 
     def _limit(self, t: float, v_world: np.ndarray, heading: float) -> np.ndarray:
-        """Heading-frame velocity with per-axis speed limits and the acceleration limit."""
-        c, s = np.cos(heading), np.sin(heading)
-        v_local = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
-        v_local[0] = np.clip(v_local[0], -self.config.speed_max, self.config.speed_max)
-        v_local[1] = np.clip(v_local[1], -self.config.lateral_speed_max,
-                             self.config.lateral_speed_max)
+        """Heading-frame velocity with per-axis speed limits and the acceleration limit.
+
+        Scalar arithmetic: this runs at the planner rate, where numpy's per-call overhead on
+        2-vectors costs more than the math.
+        """
+        cfg = self.config
+        c, s = math.cos(heading), math.sin(heading)
+        vx, vy = float(v_world[0]), float(v_world[1])
+        sagittal = min(max(c * vx + s * vy, -cfg.speed_max), cfg.speed_max)
+        lateral = min(max(-s * vx + c * vy, -cfg.lateral_speed_max), cfg.lateral_speed_max)
         # The robot starts at rest: the first command is ramped from zero too.
         elapsed = 0.0 if self._command_time is None else max(t - self._command_time, 0.0)
-        max_change = self.config.accel_max * elapsed
-        v_local = self._command + np.clip(v_local - self._command, -max_change, max_change)
-        self._command = v_local
+        max_change = cfg.accel_max * elapsed
+        last_x, last_y = self._command
+        sagittal = last_x + min(max(sagittal - last_x, -max_change), max_change)
+        lateral = last_y + min(max(lateral - last_y, -max_change), max_change)
+        self._command = (sagittal, lateral)
         self._command_time = t
-        return v_local.copy()
+        return np.array([sagittal, lateral])

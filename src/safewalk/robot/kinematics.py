@@ -146,7 +146,8 @@ class CassieKinematics:
                                   + rigid.xmat[feet].reshape(2, 3, 3) @ FOOT_CENTRE_LOCAL)
         self.rigid_foot_quat[:] = rigid.xquat[feet]
 
-    def foot_contact_rows(self, leg: int, full: bool) -> np.ndarray:
+    def foot_contact_rows(self, leg: int, full: bool, out: np.ndarray | None = None
+                          ) -> np.ndarray:
         """Stance-foot constraint rows.
 
         Args:
@@ -154,15 +155,24 @@ class CassieKinematics:
             full: True for all six rows (position and rotation, used by the single-support
                 feed-forward); False for the five IK rows: position, yaw, and pitch about the
                 horizontal axis normal to the foot line (roll about the line foot stays free).
+            out: Optional array of shape (6, nv) or (5, nv) to fill (avoids an allocation in
+                the planner loop).
 
         Returns:
             Rows of shape (6, nv) or (5, nv).
         """
+        rows = out if out is not None else np.empty((6 if full else 5, self.nv))
+        rows[0:3] = self.foot_jac_pos[leg]
+        rot = self.foot_jac_rot[leg]
         if full:
-            return np.vstack((self.foot_jac_pos[leg], self.foot_jac_rot[leg]))
-        pitch_axis = cross3(WORLD_Z, self.foot_line[leg])
-        rot = np.vstack((WORLD_Z, pitch_axis)) @ self.foot_jac_rot[leg]
-        return np.vstack((self.foot_jac_pos[leg], rot))
+            rows[3:6] = rot
+        else:
+            # Yaw: the world-z row; pitch: about z × line = (−line_y, line_x, 0).
+            line = self.foot_line[leg]
+            rows[3] = rot[2]
+            np.multiply(rot[1], line[0], out=rows[4])
+            rows[4] -= line[1] * rot[0]
+        return rows
 
     def foot_orientation_rows(self, leg: int) -> np.ndarray:
         """Yaw and pitch axes (2, 3) for a foot's orientation task (roll left free)."""
@@ -170,12 +180,17 @@ class CassieKinematics:
 
 
 def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
-    """Two unit rows (2, 3) orthogonal to the unit vector ``axis`` and to each other."""
-    helper = _X_AXIS if abs(axis[0]) < 0.9 else _Y_AXIS
-    e1 = cross3(axis, helper)
-    e1 /= math.sqrt(e1 @ e1)
-    return np.vstack((e1, cross3(axis, e1)))
+    """Two unit rows (2, 3) orthogonal to the unit vector ``axis`` and to each other.
 
-
-_X_AXIS = np.array([1.0, 0.0, 0.0])
-_Y_AXIS = np.array([0.0, 1.0, 0.0])
+    e₁ = normalise(a × h) with h the world x (or y, if a is near x), e₂ = a × e₁; scalar
+    arithmetic, since this runs twice per planner tick.
+    """
+    ax, ay, az = float(axis[0]), float(axis[1]), float(axis[2])
+    if abs(ax) < 0.9:  # h = x: a × x = (0, az, −ay)
+        e1 = (0.0, az, -ay)
+    else:  # h = y: a × y = (−az, 0, ax)
+        e1 = (-az, 0.0, ax)
+    norm = math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+    e1 = (e1[0] / norm, e1[1] / norm, e1[2] / norm)
+    e2 = (ay * e1[2] - az * e1[1], az * e1[0] - ax * e1[2], ax * e1[1] - ay * e1[0])
+    return np.array((e1, e2))
