@@ -14,13 +14,15 @@ step or once past ``swing.early_touchdown_phase`` when the swing foot's touch se
 step length per plane is the H-LIP law u = u^H + K (x̂⁻ − x^H), re-planned every planner tick
 on the pre-impact state x̂⁻ predicted in closed form over the time left in the step.
 
-Outputs (single support, 11 rows): COM x, y held at their measured values (zero error, measured
-velocity: the underactuated LIP directions must not be "corrected" through the stance leg,
-DESIGN.md 4b item 2) and COM z; pelvis orientation (roll, pitch, yaw = heading); swing-foot
-position and its yaw and pitch (roll about the line foot left free). The paper's stance-hip-yaw
-output is replaced by pelvis yaw (the same degree of freedom in single support, named in the
-world frame so the heading needs no hip-angle bookkeeping); its stance-foot-pitch output is
-dropped because the stance-foot pitch is already fixed by the contact rows of the null space.
+Outputs (single support, 11 rows): pelvis x, y held at their measured values (zero error,
+measured velocity: the underactuated LIP directions must not be "corrected" through the stance
+leg, DESIGN.md 4b item 2) and COM height; pelvis orientation (roll, pitch, yaw = heading);
+swing-foot position and its yaw and pitch (roll about the line foot left free). The paper's
+stance-hip-yaw output is replaced by pelvis yaw (the same degree of freedom in single support,
+named in the world frame so the heading needs no hip-angle bookkeeping); its stance-foot-pitch
+output is dropped because the stance-foot pitch is already fixed by the contact rows of the
+null space. The H-LIP pivot is the stance ankle (the passive toe joint), and probing (optional)
+superimposes a poke on a swing (``safewalk.estimation.probe``).
 """
 
 from __future__ import annotations
