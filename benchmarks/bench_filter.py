@@ -10,11 +10,10 @@ them (primary and secondary conflict); and one raw ``daqp.solve`` of the same 2-
 from __future__ import annotations
 
 import argparse
-import time
-from collections.abc import Callable
 
 import daqp
 import numpy as np
+from timing import time_calls
 
 from safewalk.safety.cbf import DiskBarrier, barrier_constraint
 from safewalk.safety.filter import HardFilter, LexicographicFilter, PaperFilter
@@ -23,18 +22,6 @@ K1 = K2 = 3.0
 U_MAX = 3.0
 HEAVY = DiskBarrier((2.0, 0.35), 0.5)
 LIGHT = DiskBarrier((2.0, -0.35), 0.5)
-
-
-def _time(fn: Callable[[], object], calls: int) -> tuple[float, float]:
-    for _ in range(min(calls, 500)):  # warm caches and allocator
-        fn()
-    samples = np.empty(calls)
-    clock = time.perf_counter_ns
-    for i in range(calls):
-        t0 = clock()
-        fn()
-        samples[i] = clock() - t0
-    return float(np.median(samples)) / 1e3, float(np.percentile(samples, 99)) / 1e3
 
 
 def main() -> None:
@@ -57,7 +44,7 @@ def main() -> None:
         return [[(a1, b1)], [(a2, b2)]]
 
     results: list[tuple[str, float, float, str]] = []
-    results.append(("barrier_constraint x2", *_time(lambda: rows(x_approach), calls), ""))
+    results.append(("barrier_constraint x2", *time_calls(lambda: rows(x_approach), calls), ""))
     filters = {
         "PaperFilter (W=1)": PaperFilter(U_MAX, weight=1.0),
         "LexicographicFilter": LexicographicFilter(U_MAX),
@@ -69,7 +56,7 @@ def main() -> None:
             res = filt(x, u_d, levels)
             note = f"{res.status}, {len(res.exit_flags)} QP"
             call = lambda f=filt, lv=levels, xx=x: f(xx, u_d, lv)  # noqa: E731
-            results.append((f"{name} [{case}]", *_time(call, calls), note))
+            results.append((f"{name} [{case}]", *time_calls(call, calls), note))
 
     levels = rows(x_approach)
     h = np.eye(2)
@@ -78,7 +65,7 @@ def main() -> None:
     upper = np.array([U_MAX, U_MAX, np.inf, np.inf])
     lower = np.array([-U_MAX, -U_MAX, levels[0][0][1], levels[1][0][1]])
     sense = np.zeros(4, dtype=np.int32)
-    raw = _time(lambda: daqp.solve(h, f, a, upper, lower, sense), calls)
+    raw = time_calls(lambda: daqp.solve(h, f, a, upper, lower, sense), calls)
     results.append(("raw daqp.solve (2 var, 2 rows + box)", *raw, ""))
 
     print(f"{'call':44s} {'median µs':>10s} {'p99 µs':>10s}  notes   ({calls} calls)")

@@ -16,10 +16,10 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 
 import numpy as np
+from timing import time_calls
 
 from safewalk.wbc import kernels as nb
 from safewalk.wbc import projection as ref
@@ -54,18 +54,6 @@ for name, fn in calls:
     fn()
     print(name, time.perf_counter() - t0)
 """
-
-
-def _time(fn: Callable[[], object], calls: int) -> tuple[float, float]:
-    for _ in range(min(calls, 500)):  # warm caches and allocator
-        fn()
-    samples = np.empty(calls)
-    clock = time.perf_counter_ns
-    for i in range(calls):
-        t0 = clock()
-        fn()
-        samples[i] = clock() - t0
-    return float(np.median(samples)) / 1e3, float(np.percentile(samples, 99)) / 1e3
 
 
 def _first_calls(cache_dir: str) -> list[tuple[str, float]]:
@@ -133,8 +121,8 @@ def main() -> None:
     print(f"{'call':40s} {'numpy med':>10s} {'p99':>8s} {'numba med':>10s} {'p99':>8s} "
           f"{'speed-up':>8s}   [µs, {calls} calls]")
     for label, reference, kernel in _cases(np.random.default_rng(0)):
-        ref_med, ref_p99 = _time(reference, calls)
-        nb_med, nb_p99 = _time(kernel, calls)
+        ref_med, ref_p99 = time_calls(reference, calls)
+        nb_med, nb_p99 = time_calls(kernel, calls)
         print(f"{label:40s} {ref_med:10.1f} {ref_p99:8.1f} {nb_med:10.1f} {nb_p99:8.1f} "
               f"{ref_med / nb_med:7.1f}x")
 

@@ -84,6 +84,9 @@ class Episode:
         self.box_observer = BoxObserver(self.model, self.scene.box_bodies, scenario.perception,
                                         np.random.default_rng([seed, 1]))
         self._box_sizes = np.array([o.size[:2] for o in scenario.obstacles]).reshape(-1, 2)
+        # Squared centre-to-vertex distance of each footprint, for min_h [m²].
+        self._footprint_radius_sq = [(o.size[0] ** 2 + o.size[1] ** 2) / 4
+                                     for o in scenario.obstacles]
         self.controller = WalkingController(
             self.scene, cfg, np.asarray(scenario.goal), heading=scenario.start_yaw,
             probe=probe, box_observer=self._box_view if probe else None,
@@ -187,10 +190,9 @@ class Episode:
         if ctrl.gait.step_count != self._last_step_count:
             self._last_step_count = ctrl.gait.step_count
             metrics.step_lengths_x.append(float(ctrl.gait.last_step[0]))
-        for name, body in zip(self.scene.box_names, self.scene.box_bodies, strict=True):
+        for name, body, radius_sq in zip(self.scene.box_names, self.scene.box_bodies,
+                                         self._footprint_radius_sq, strict=True):
             # Clearance of the true pelvis from the box's footprint circle (no margin) [m²].
-            box = next(o for o in self.scenario.obstacles if o.name == name)
-            radius_sq = (box.size[0] ** 2 + box.size[1] ** 2) / 4
             h = float(np.sum((pelvis_xy - d.xpos[body][:2]) ** 2) - radius_sq)
             metrics.min_h[name] = min(metrics.min_h[name], h)
         estimator = ctrl.estimator
@@ -391,7 +393,7 @@ def bench(scenario: Scenario, seconds: float = 5.0, repeats: int = 3) -> dict[st
         raw.append(n * m.opt.timestep / (time.perf_counter() - start))
     ratios = [r / s for r, s in zip(raw, stack, strict=True)]
     rtf_stack, rtf_raw = float(np.median(stack)), float(np.median(raw))
-    dt = timed.controller.rates.pd_hz
+    pd_hz = timed.controller.rates.pd_hz
     return {
         "rtf_stack": rtf_stack,
         "rtf_raw": rtf_raw,
@@ -402,6 +404,6 @@ def bench(scenario: Scenario, seconds: float = 5.0, repeats: int = 3) -> dict[st
         "status": status,
         "pd_hz": scenario.controller.rates.pd_hz,
         "planner_hz": scenario.controller.rates.planner_hz,
-        "us_per_tick_stack": 1e6 / (rtf_stack * dt),
-        "us_per_tick_raw": 1e6 / (rtf_raw * dt),
+        "us_per_tick_stack": 1e6 / (rtf_stack * pd_hz),
+        "us_per_tick_raw": 1e6 / (rtf_raw * pd_hz),
     }

@@ -15,14 +15,6 @@ import numpy as np
 
 from safewalk.robot.cassie import FOOT_CENTRE_LOCAL, CassieIndex, RigidLegMap
 
-WORLD_Z = np.array([0.0, 0.0, 1.0])
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors (``np.cross`` costs ~25 µs a call in the 1 kHz loop)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
 
 def quat_error(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
     """World-frame rotation vector e with R(q_des) = exp([e]×) R(q) [rad]."""
@@ -65,7 +57,6 @@ class CassieKinematics:
         self.pelvis_jac_pos = np.zeros((3, nv))
         self.foot_pos = np.zeros((2, 3))  # measured foot-centre positions (world)
         self.ankle_pos = np.zeros((2, 3))  # toe-joint anchors: the pivot of a passive ankle
-        self.foot_quat = np.zeros((2, 4))
         self.rigid_foot_pos = np.zeros((2, 3))  # with that leg's springs at zero
         self.rigid_foot_quat = np.zeros((2, 4))
         self.foot_jac_pos = np.zeros((2, 3, nv))
@@ -115,7 +106,6 @@ class CassieKinematics:
         mujoco.mj_jacBody(m, data, self.pelvis_jac_pos, self.pelvis_jac_rot, idx.pelvis_body)
         feet = self._foot_bodies
         self.foot_pos[:] = data.xpos[feet] + data.xmat[feet].reshape(2, 3, 3) @ FOOT_CENTRE_LOCAL
-        self.foot_quat[:] = data.xquat[feet]
         self.ankle_pos[:] = data.xanchor[self._foot_joints]
         for k in range(2):
             mujoco.mj_jac(m, data, self.foot_jac_pos[k], self.foot_jac_rot[k],
@@ -175,8 +165,13 @@ class CassieKinematics:
         return rows
 
     def foot_orientation_rows(self, leg: int) -> np.ndarray:
-        """Yaw and pitch axes (2, 3) for a foot's orientation task (roll left free)."""
-        return np.vstack((WORLD_Z, cross3(WORLD_Z, self.foot_line[leg])))
+        """Yaw and pitch axes (2, 3) for a foot's orientation task (roll left free).
+
+        Yaw about world z; pitch about z × line = (−line_y, line_x, 0), the axis
+        :meth:`foot_contact_rows` uses too.
+        """
+        line = self.foot_line[leg]
+        return np.array(((0.0, 0.0, 1.0), (-line[1], line[0], 0.0)))
 
 
 def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
