@@ -68,7 +68,7 @@ def test_flat():
 
 def test_paper():
     s = load_scenario("paper")
-    assert s.duration_s == 25.0 and s.goal == (3.2, 0.0)
+    assert s.duration_s == 45.0 and s.goal == (3.2, 0.0)
     boxes = {o.name: o for o in s.obstacles}
     assert boxes["heavy"] == Obstacle("heavy", (1.0, -0.4), (0.3, 0.3, 0.3), 15.0, 0.5)
     assert boxes["light"] == Obstacle("light", (1.0, 0.4), (0.3, 0.3, 0.3), 5.0, 0.5)

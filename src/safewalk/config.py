@@ -137,6 +137,9 @@ class NavigationConfig:
         kp: Position gain of the velocity command [1/s].
         speed_max: Sagittal speed limit [m/s].
         lateral_speed_max: Lateral speed limit [m/s].
+        backward_speed_max: Limit on walking backward [m/s]: the gait walks backward poorly
+            (DESIGN.md 4b item 11; measured: a 0.42 m/s retreat from inside a box's margin
+            after probing threw the robot over).
         ref_speed: Nominal speed of the spline reference [m/s].
         yaw_rate_max: Limit on the heading reference rate [rad/s].
         accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
@@ -147,6 +150,7 @@ class NavigationConfig:
     kp: float = 1.0
     speed_max: float = 0.5
     lateral_speed_max: float = 0.2
+    backward_speed_max: float = 0.2
     ref_speed: float = 0.3
     yaw_rate_max: float = 0.4
     accel_max: float = 0.3
@@ -154,7 +158,8 @@ class NavigationConfig:
 
     def __post_init__(self) -> None:
         _check_positive("navigation", kp=self.kp, speed_max=self.speed_max,
-                        lateral_speed_max=self.lateral_speed_max, ref_speed=self.ref_speed,
+                        lateral_speed_max=self.lateral_speed_max,
+                        backward_speed_max=self.backward_speed_max, ref_speed=self.ref_speed,
                         yaw_rate_max=self.yaw_rate_max, accel_max=self.accel_max,
                         goal_tolerance=self.goal_tolerance)
 
@@ -255,6 +260,66 @@ class EstimationConfig:
 
 
 @dataclass(frozen=True)
+class SafetyConfig:
+    """The CBF safety planner (``safewalk.safety.planner``), used by the ``cbf`` methods.
+
+    Attributes:
+        filter: ``"paper"`` (the paper's hierarchical QP as printed), ``"lexicographic"``
+            (strict priorities, one level per obstacle) or ``"hard"`` (every CBF hard).
+        rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``.
+        k1: First exponential-CBF gain, ψ = ḣ + k₁h [1/s].
+        k2: Second exponential-CBF gain, ψ̇ + k₂ψ ≥ 0 [1/s].
+        weight: W of the paper's filter, the weight of the secondary relaxation δ² [1/m²].
+        accel_max: Bound |u_j| on the planner's acceleration per axis [m/s²].
+        velocity_gain: u^d = k_v (v^d − φ̇), v^d from the goal reference [1/s].
+        tracking_gain: The robot's velocity command is φ̇ + k_t (φ − p), p its pelvis [1/s].
+        max_lead: Distance from the pelvis at which the planner stops advancing: v^d is
+            scaled by max(0, 1 − ‖φ − p‖ / max_lead), so φ waits for a robot held back (by a
+            box it pushes) instead of running ahead of it [m].
+        extent: How far the robot's legs and feet reach horizontally from the pelvis point
+            at box height, d [m]. With ζ_i = (r_i + d)² − r_i², h_i ≥ 0 at the true pelvis
+            means no part of the robot touches box i (the runner's ``min_h``).
+        tracking_margin: How far the true pelvis strays from the planner state, e [m]. The
+            planner's barriers use ζ_i = (r_i + d + e)² − r_i², so that h_i ≥ 0 for the
+            planner keeps the real robot clear. Both d and e are found from data by
+            ``safewalk margin``.
+        k_brake: Gain of the brake fallback u = −k_brake φ̇ when the primary is infeasible
+            [1/s].
+    """
+
+    filter: str = "paper"
+    rate_hz: float = 200.0
+    k1: float = 1.0
+    k2: float = 2.0
+    weight: float = 1.0
+    accel_max: float = 0.5
+    velocity_gain: float = 2.0
+    tracking_gain: float = 1.0
+    max_lead: float = 0.3
+    extent: float = 0.233
+    tracking_margin: float = 0.047
+    k_brake: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.filter not in SAFETY_FILTERS:
+            raise ValueError(f"controller.safety.filter must be one of "
+                             f"{', '.join(repr(f) for f in SAFETY_FILTERS)}, got {self.filter!r}")
+        _check_positive("safety", rate_hz=self.rate_hz, k1=self.k1, k2=self.k2,
+                        accel_max=self.accel_max, velocity_gain=self.velocity_gain,
+                        tracking_gain=self.tracking_gain, max_lead=self.max_lead,
+                        k_brake=self.k_brake)
+        if not self.weight >= 0.0:
+            raise ValueError(f"controller.safety.weight (W) must be >= 0, got {self.weight!r}")
+        for key in ("extent", "tracking_margin"):
+            if not getattr(self, key) >= 0.0:
+                raise ValueError(f"controller.safety.{key} must be >= 0 [m], "
+                                 f"got {getattr(self, key)!r}")
+
+
+SAFETY_FILTERS = ("paper", "lexicographic", "hard")
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """All controller parameters (the scenario's ``[controller]`` table)."""
 
@@ -266,3 +331,9 @@ class ControllerConfig:
     rates: RatesConfig = field(default_factory=RatesConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+    def __post_init__(self) -> None:
+        ratio = self.rates.planner_hz / self.safety.rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+            raise ValueError("controller.safety.rate_hz must divide controller.rates.planner_hz")

@@ -53,6 +53,7 @@ from safewalk.gait.swing import SwingTrajectory, poke_profile
 from safewalk.navigation import Navigator
 from safewalk.robot.cassie import FOOT_RADIUS
 from safewalk.robot.kinematics import CassieKinematics, quat_error, yaw_quat
+from safewalk.safety.planner import PlannerStep, SafetyPlanner
 from safewalk.wbc.kernels import joint_pd_nb, wbc_solve_nb
 from safewalk.world.scene import Scene
 
@@ -131,12 +132,16 @@ class WalkingController:
         probe: Optional probing behaviour (kick each box once before heading to the goal).
         box_observer: Perception of the boxes (pose, twist, size), needed with ``probe``.
         box_frictions: Box–floor μ per box, known to the controller (mass estimation).
+        safety: Optional CBF safety planner between the goal reference and the stepping
+            layer (the ``cbf`` methods); it needs ``box_observer``. With probing it takes
+            over once every box is probed, using the estimator's priority order.
     """
 
     def __init__(self, scene: Scene, config: ControllerConfig, goal: np.ndarray,
                  heading: float = 0.0, probe: ProbePlanner | None = None,
                  box_observer: BoxSource | None = None,
-                 box_frictions: Sequence[float] = ()) -> None:
+                 box_frictions: Sequence[float] = (),
+                 safety: SafetyPlanner | None = None) -> None:
         self.scene = scene
         self.model = scene.model
         self.index = scene.index
@@ -208,8 +213,13 @@ class WalkingController:
         self._shift_to = np.zeros(3)
         self.desired_velocity = np.zeros(2)
         self.ik_rank = 0
-        if probe is not None and box_observer is None:
-            raise ValueError("probing needs a box observer")
+        if (probe is not None or safety is not None) and box_observer is None:
+            raise ValueError("probing and the safety planner need a box observer")
+        self.safety = safety
+        self.safety_step: PlannerStep | None = None
+        self._safety_every = round(config.rates.planner_hz / config.safety.rate_hz)
+        self._safety_ticks = 0
+        self._safety_active = False
         self.probe = probe
         self.box_observer = box_observer
         est = config.estimation
@@ -367,9 +377,14 @@ class WalkingController:
                               target.box if probing else None, foot_force)
 
     def _navigate(self, data: mujoco.MjData, com_vel: np.ndarray) -> np.ndarray:
-        """Desired velocity: toward the probing standoff while probing, else the goal."""
+        """Desired velocity: toward the probing standoff while probing, else the goal.
+
+        Toward the goal the velocity comes from the safety planner when there is one.
+        """
         pelvis = data.qpos[0:2]
         if self.probe is None or self.probe.done:
+            if self.safety is not None:
+                return self._safe_velocity(data, pelvis)
             return self.navigator.desired_velocity(data.time, pelvis, self.heading)
         boxes = self.box_observer(data)
         stepped = self.gait.step_count != self._probe_steps_seen
@@ -380,8 +395,31 @@ class WalkingController:
         if target.phase == "done":
             self.probe_done_time = data.time
             self.navigator.restart(data.time, pelvis)
+            if self.safety is not None:
+                return self._safe_velocity(data, pelvis)
             return self.navigator.desired_velocity(data.time, pelvis, self.heading)
         return self.navigator.velocity_toward(data.time, pelvis, self.heading, target.goal)
+
+    def _safe_velocity(self, data: mujoco.MjData, pelvis: np.ndarray) -> np.ndarray:
+        """Heading-frame velocity command from the CBF safety planner (at its own rate).
+
+        The planner starts at the pelvis with the current command as its velocity; between
+        its ticks the last command is held. The command passes through the navigator's speed
+        and rate limits like any other.
+        """
+        safety = self.safety
+        if not self._safety_active:
+            self._safety_active = True
+            self._safety_ticks = 0
+            safety.reset(pelvis, self._to_world(self.desired_velocity))
+        if self._safety_ticks % self._safety_every == 0:
+            boxes = self.box_observer(data)
+            order = self.estimator.order if self.estimator is not None else range(
+                len(boxes.positions))
+            self.safety_step = safety.step(self.navigator.reference(data.time), pelvis,
+                                           boxes.positions, boxes.velocities, order)
+        self._safety_ticks += 1
+        return self.navigator.limit(data.time, self.safety_step.command, self.heading)
 
     def _start_swing(self, data: mujoco.MjData, com_xy: np.ndarray) -> None:
         swing = 1 - self.gait.stance

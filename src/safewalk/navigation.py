@@ -64,9 +64,9 @@ class Navigator:
         error = np.asarray(target) - position
         distance = float(np.linalg.norm(error))
         if distance < 1e-9:
-            return self._limit(t, np.zeros(2), heading)
+            return self.limit(t, np.zeros(2), heading)
         speed = min(self.config.kp * distance, math.sqrt(self.config.accel_max * distance))
-        return self._limit(t, error * (speed / distance), heading)
+        return self.limit(t, error * (speed / distance), heading)
 
     def desired_velocity(self, t: float, position: np.ndarray, heading: float) -> np.ndarray:
         """v^{R,d} = K_p (p^{R,d}(t) − p), limited per axis and in rate, heading frame [m/s].
@@ -82,9 +82,9 @@ class Navigator:
         Returns:
             Desired velocity in the heading frame (sagittal, lateral) [m/s].
         """
-        return self._limit(t, self.config.kp * (self.reference(t) - position), heading)
+        return self.limit(t, self.config.kp * (self.reference(t) - position), heading)
 
-    def _limit(self, t: float, v_world: np.ndarray, heading: float) -> np.ndarray:
+    def limit(self, t: float, v_world: np.ndarray, heading: float) -> np.ndarray:
         """Heading-frame velocity with per-axis speed limits and the acceleration limit.
 
         Scalar arithmetic: this runs at the planner rate, where numpy's per-call overhead on
@@ -93,7 +93,7 @@ class Navigator:
         cfg = self.config
         c, s = math.cos(heading), math.sin(heading)
         vx, vy = float(v_world[0]), float(v_world[1])
-        sagittal = min(max(c * vx + s * vy, -cfg.speed_max), cfg.speed_max)
+        sagittal = min(max(c * vx + s * vy, -cfg.backward_speed_max), cfg.speed_max)
         lateral = min(max(-s * vx + c * vy, -cfg.lateral_speed_max), cfg.lateral_speed_max)
         # The robot starts at rest: the first command is ramped from zero too.
         elapsed = 0.0 if self._command_time is None else max(t - self._command_time, 0.0)

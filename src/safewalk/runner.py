@@ -10,10 +10,12 @@ MuJoCo's contact forces are read here for metrics only; the controller never see
 
 from __future__ import annotations
 
+import contextlib
 import math
 import pathlib
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,19 +23,25 @@ import mujoco
 import numpy as np
 
 import safewalk
+from safewalk.analysis.clearance import capsule_geoms, disk_clearance
 from safewalk.analysis.contact import box_geoms, robot_box_forces
 from safewalk.controller import BoxView, WalkingController
 from safewalk.estimation.probe import ProbePlanner
 from safewalk.io import atomic_write_json, atomic_write_npz
 from safewalk.robot.kinematics import quat_yaw
+from safewalk.safety.cbf import footprint_radius, margin_for_extent
+from safewalk.safety.planner import SafetyPlanner
 from safewalk.scenario import Scenario
 from safewalk.world.perception import BoxObserver
 from safewalk.world.scene import BoxSpec, Scene, build_scene
 
 METHODS = ("baseline", "cbf", "cbf-dob")
+SAFE_METHODS = ("cbf", "cbf-dob")  # methods with probing and the CBF safety planner
 FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
 LOG_RATE_HZ = 100.0
+# Codes of the safety filter's status in the log (-1: no planner tick yet).
+FILTER_STATUS_CODES = {"ok": 0, "relaxed": 1, "fallback": 2}
 # Falls and divergence are checked every CHECK_EVERY simulation steps (5 ms at 2 kHz).
 CHECK_EVERY = 10
 
@@ -49,6 +57,12 @@ class EpisodeMetrics:
     yaw_errors: list[float] = field(default_factory=list)
     step_lengths_x: list[float] = field(default_factory=list)
     min_h: dict[str, float] = field(default_factory=dict)
+    min_h_probing: dict[str, float] = field(default_factory=dict)
+    min_h_planner: dict[str, float] = field(default_factory=dict)
+    min_clearance: dict[str, float] = field(default_factory=dict)
+    min_clearance_probing: dict[str, float] = field(default_factory=dict)
+    filter_status: dict[str, int] = field(default_factory=dict)
+    max_slack: float = 0.0
 
 
 class Episode:
@@ -58,15 +72,18 @@ class Episode:
         scenario: Validated scenario.
         method: ``baseline`` (H-LIP + WBC); the safety methods build on it.
         seed: Random seed (perception noise, jitter).
+        probing: Whether the robot probes the boxes first; None: as the method does (the
+            safety methods always probe, the baseline when ``controller.probe.enabled``).
     """
 
-    def __init__(self, scenario: Scenario, method: str = "baseline", seed: int = 0) -> None:
+    def __init__(self, scenario: Scenario, method: str = "baseline", seed: int = 0,
+                 probing: bool | None = None) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
-        if method != "baseline":
+        if method == "cbf-dob":
             raise NotImplementedError(
-                f"argument --method: {method!r} is not available yet; only 'baseline' runs in "
-                "this version")
+                f"argument --method: {method!r} is not available yet; 'baseline' and 'cbf' run "
+                "in this version")
         self.scenario = scenario
         self.method = method
         self.seed = seed
@@ -79,19 +96,38 @@ class Episode:
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = self.scene.home_qpos(scenario.start, scenario.start_yaw)
         mujoco.mj_forward(self.model, self.data)
-        probe = (ProbePlanner(cfg.probe, heading=scenario.start_yaw)
-                 if cfg.probe.enabled and scenario.obstacles else None)
+        safe_method = method in SAFE_METHODS
+        # The safety methods learn the masses first: they always probe the boxes.
+        if probing is None:
+            probing = cfg.probe.enabled or safe_method
+        probing = probing and bool(scenario.obstacles)
+        probe = ProbePlanner(cfg.probe, heading=scenario.start_yaw) if probing else None
+        radii = [footprint_radius(o.size[:2]) for o in scenario.obstacles]
+        nav = cfg.navigation
+        safety = (SafetyPlanner(cfg.safety, radii, nav.speed_max, nav.kp,
+                                velocity_box=(nav.backward_speed_max, nav.speed_max,
+                                              nav.lateral_speed_max),
+                                heading=scenario.start_yaw)
+                  if safe_method and scenario.obstacles else None)
         self.box_observer = BoxObserver(self.model, self.scene.box_bodies, scenario.perception,
                                         np.random.default_rng([seed, 1]))
         self._box_sizes = np.array([o.size[:2] for o in scenario.obstacles]).reshape(-1, 2)
-        # Squared centre-to-vertex distance of each footprint, for min_h [m²].
-        self._footprint_radius_sq = [(o.size[0] ** 2 + o.size[1] ** 2) / 4
-                                     for o in scenario.obstacles]
+        # r_i² + ζ_i of each box's barrier on the true pelvis, the margin covering the robot's
+        # reach at box height (no tracking term): h_i ≥ 0 means the robot cannot touch box i.
+        self._barrier_threshold = [r * r + margin_for_extent(r, cfg.safety.extent)
+                                   for r in radii]
         self.controller = WalkingController(
             self.scene, cfg, np.asarray(scenario.goal), heading=scenario.start_yaw,
-            probe=probe, box_observer=self._box_view if probe else None,
-            box_frictions=[o.friction for o in scenario.obstacles])
-        self.metrics = EpisodeMetrics(min_h={o.name: math.inf for o in scenario.obstacles})
+            probe=probe, box_observer=self._box_view if probe or safety else None,
+            box_frictions=[o.friction for o in scenario.obstacles], safety=safety)
+        names = [o.name for o in scenario.obstacles]
+        self.metrics = EpisodeMetrics(**{key: dict.fromkeys(names, math.inf) for key in (
+            "min_h", "min_h_probing", "min_h_planner", "min_clearance",
+            "min_clearance_probing")})
+        # Ground truth of the robot's reach into each box's circumscribed cylinder (metrics).
+        self._capsules = capsule_geoms(self.model, self.scene.index.robot_geoms)
+        self._box_radii = radii
+        self._box_heights = [o.size[2] for o in scenario.obstacles]
         self._foot_geoms = set(self.scene.index.foot_geoms.tolist())
         self._robot_geoms = set(self.scene.index.robot_geoms.tolist())
         self._floor = self.model.geom("floor").id
@@ -100,9 +136,13 @@ class Episode:
         # (box, true force, f_cm, f_imp, paper blend, inverse dynamics), forces on the box [N].
         self.force_samples: list[tuple[int, ...]] = []
         self._last_step_count = 0
+        self._last_plan = None
+        # Called with the data after every step (kinematics computed), e.g. a video recorder.
+        self.on_step: Callable[[mujoco.MjData], None] | None = None
         self.log: dict[str, list] = {k: [] for k in (
             "t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque", "push",
-            "boxes", "probe_box")}
+            "boxes", "probe_box", "h", "clearance", "planner", "h_planner", "filter_status",
+            "slack", "priority")}
 
     def _box_view(self, data: mujoco.MjData) -> BoxView:
         """Perceived boxes (with the scenario's sensor noise) and their footprint geometry.
@@ -153,6 +193,7 @@ class Episode:
         wall_start = time.perf_counter()
         mujoco.mj_step1(m, d)
         ctrl.reset(d)
+        on_step = self.on_step
         for tick in range(n_ticks):
             push = self._push_force(d.time)
             d.xfrc_applied[pelvis, :3] = push
@@ -168,6 +209,9 @@ class Episode:
                     status = "fell"
                     break
             mujoco.mj_step1(m, d)
+            if on_step is not None:
+                # After mj_step1, so xpos/xmat match the new qpos (what a renderer draws).
+                on_step(d)
             if bar is not None and tick % 2000 == 0:
                 bar.n = round(d.time, 2)
                 bar.refresh()
@@ -190,11 +234,23 @@ class Episode:
         if ctrl.gait.step_count != self._last_step_count:
             self._last_step_count = ctrl.gait.step_count
             metrics.step_lengths_x.append(float(ctrl.gait.last_step[0]))
-        for name, body, radius_sq in zip(self.scene.box_names, self.scene.box_bodies,
-                                         self._footprint_radius_sq, strict=True):
-            # Clearance of the true pelvis from the box's footprint circle (no margin) [m²].
-            h = float(np.sum((pelvis_xy - d.xpos[body][:2]) ** 2) - radius_sq)
-            metrics.min_h[name] = min(metrics.min_h[name], h)
+        # Probing touches the boxes on purpose: its barrier values are kept apart from those
+        # of the navigation phase, which the safety filter is responsible for.
+        probing = ctrl.probe is not None and not ctrl.probe.done
+        min_h = metrics.min_h_probing if probing else metrics.min_h
+        for name, body, threshold in zip(self.scene.box_names, self.scene.box_bodies,
+                                         self._barrier_threshold, strict=True):
+            # The barrier at the true pelvis and the box's true centre [m²].
+            h = float(np.sum((pelvis_xy - d.xpos[body][:2]) ** 2) - threshold)
+            min_h[name] = min(min_h[name], h)
+        plan = ctrl.safety_step
+        if plan is not None and plan is not self._last_plan:
+            self._last_plan = plan
+            for name, h in zip(self.scene.box_names, plan.h.tolist(), strict=True):
+                metrics.min_h_planner[name] = min(metrics.min_h_planner[name], h)
+            status = plan.result.status
+            metrics.filter_status[status] = metrics.filter_status.get(status, 0) + 1
+            metrics.max_slack = max(metrics.max_slack, *plan.result.slack, 0.0)
         estimator = ctrl.estimator
         if estimator is not None and tick % ctrl.planner_every == 0 and estimator.in_contact.any():
             # Ground truth for the force estimate (metrics only): MuJoCo's contact forces of
@@ -219,6 +275,32 @@ class Episode:
             log["boxes"].append(np.array([d.xpos[b] for b in self.scene.box_bodies]).reshape(-1))
             target = ctrl.probe_target
             log["probe_box"].append(-1 if target is None or target.box is None else target.box)
+            boxes_xy = np.array([d.xpos[b][:2] for b in self.scene.box_bodies]).reshape(-1, 2)
+            clearance = [disk_clearance(self.model, d, self._capsules, boxes_xy[i],
+                                        self._box_radii[i], self._box_heights[i])
+                         for i in range(len(boxes_xy))]
+            log["clearance"].append(np.asarray(clearance))
+            worst = metrics.min_clearance_probing if probing else metrics.min_clearance
+            for name, c in zip(self.scene.box_names, clearance, strict=True):
+                worst[name] = min(worst[name], c)
+            log["h"].append(np.sum((boxes_xy - pelvis_xy) ** 2, axis=1)
+                            - np.asarray(self._barrier_threshold))
+            n_box = len(self.scene.box_bodies)
+            if plan is None:
+                log["planner"].append(np.full(4, np.nan))
+                log["h_planner"].append(np.full(n_box, np.nan))
+                log["filter_status"].append(-1)
+                log["slack"].append(np.full(2, np.nan))
+            else:
+                log["planner"].append(np.concatenate((plan.position, plan.velocity)))
+                log["h_planner"].append(plan.h.copy())
+                log["filter_status"].append(FILTER_STATUS_CODES[plan.result.status])
+                slack = np.full(2, np.nan)
+                slack[:min(2, len(plan.result.slack))] = plan.result.slack[:2]
+                log["slack"].append(slack)
+            order = ctrl.estimator.order if ctrl.estimator is not None else ()
+            log["priority"].append(np.array(
+                list(order) + [-1] * (n_box - len(order)), dtype=int)[:n_box])
 
     def _summary(self, status: str, wall: float) -> dict[str, Any]:
         d, metrics, scenario = self.data, self.metrics, self.scenario
@@ -246,7 +328,16 @@ class Episode:
             "n_steps": len(metrics.step_lengths_x),
             "yaw_error_max_rad": float(yaw_errors.max()),
             "yaw_error_rms_rad": float(np.sqrt(np.mean(yaw_errors ** 2))),
-            "min_h": {k: (v if math.isfinite(v) else None) for k, v in metrics.min_h.items()},
+            "min_h": _finite(metrics.min_h),
+            "min_h_probing": _finite(metrics.min_h_probing),
+            "min_h_planner": _finite(metrics.min_h_planner),
+            "min_clearance_m": _finite(metrics.min_clearance),
+            "min_clearance_probing_m": _finite(metrics.min_clearance_probing),
+            "barrier_margins_m2": self._barrier_margins(),
+            "safety_filter": (scenario.controller.safety.filter
+                              if self.controller.safety is not None else None),
+            "filter_status_counts": dict(sorted(metrics.filter_status.items())),
+            "max_filter_slack": metrics.max_slack,
             "priority": self._priority_names(),
             "mass_estimates_kg": self._mass_estimates(),
             "mass_estimates_by_method": self._mass_estimates_by_method(),
@@ -264,6 +355,18 @@ class Episode:
             "versions": {"safewalk": safewalk.__version__, "mujoco": mujoco.__version__,
                          "python": platform.python_version(), "numpy": np.__version__},
         }
+
+    def _barrier_margins(self) -> dict[str, dict[str, float]]:
+        """ζ_i of each box for the true-pelvis barrier (min_h) and for the planner [m²]."""
+        safety = self.controller.safety
+        out = {}
+        for i, (name, o) in enumerate(zip(self.scene.box_names, self.scenario.obstacles,
+                                          strict=True)):
+            r = footprint_radius(o.size[:2])
+            out[name] = {"radius_m": r, "zeta_robot": self._barrier_threshold[i] - r * r}
+            if safety is not None:
+                out[name]["zeta_planner"] = safety.margins[i]
+        return out
 
     def _priority_names(self) -> list[str]:
         est = self.controller.estimator
@@ -327,6 +430,11 @@ class Episode:
         atomic_write_npz(path, **arrays)
 
 
+def _finite(values: dict[str, float]) -> dict[str, float | None]:
+    """JSON-safe per-obstacle minima: None where nothing was recorded (still +inf)."""
+    return {k: (v if math.isfinite(v) else None) for k, v in values.items()}
+
+
 def _wrap(angle: float) -> float:
     return float((angle + np.pi) % (2 * np.pi) - np.pi)
 
@@ -341,21 +449,36 @@ def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
         method: ``baseline``, ``cbf`` or ``cbf-dob``.
         seed: Random seed.
         out_dir: Output folder (created); nothing is written when None.
-        video: Also render ``video.mp4`` (not available yet: raises ``NotImplementedError``).
+        video: Also render ``video.mp4`` (pelvis-tracking camera, 30 fps of simulated time);
+            needs ``out_dir`` and an OpenGL backend (``MUJOCO_GL=egl`` without a display).
         progress: Show a progress bar.
 
     Returns:
         The summary dict (also written as ``summary.json``).
+
+    Raises:
+        ValueError: ``video`` without ``out_dir``.
+        safewalk.analysis.render.RenderError: ``video`` but no OpenGL backend is usable.
     """
-    if video:
-        raise NotImplementedError("argument --video: video output is not available yet")
+    if video and out_dir is None:
+        raise ValueError("video needs out_dir: the video is written to out_dir/video.mp4")
     episode = Episode(scenario, method, seed)
-    summary = episode.run(progress=progress)
-    if out_dir is not None:
-        out_dir = pathlib.Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        episode.write_log(out_dir / "log.npz")
-        atomic_write_json(out_dir / "summary.json", summary)
+    with contextlib.ExitStack() as resources:
+        recorder = None
+        if video:
+            from safewalk.analysis.render import VideoRecorder
+
+            # Opened before the run, so a missing OpenGL backend fails before minutes of work.
+            recorder = resources.enter_context(VideoRecorder(episode.model))
+            episode.on_step = recorder.maybe_capture
+        summary = episode.run(progress=progress)
+        if out_dir is not None:
+            out_dir = pathlib.Path(out_dir)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            episode.write_log(out_dir / "log.npz")
+            atomic_write_json(out_dir / "summary.json", summary)
+            if recorder is not None:
+                recorder.write(out_dir / "video.mp4")
     return summary
 
 

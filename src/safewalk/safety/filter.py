@@ -114,7 +114,7 @@ class _Workspace:
         self.sense = np.zeros(3 + rows, dtype=np.int32)  # all plain inequalities
 
 
-class _SafetyFilter:
+class SafetyFilter:
     """Shared validation, condition stacking, fallback and result assembly.
 
     The per-call bookkeeping uses Python floats: for 2-vectors and a handful of rows this is
@@ -276,7 +276,7 @@ class _SafetyFilter:
         return FilterResult(np.array((u0, u1)), status, tuple(slack), flags, tuple(active))
 
 
-class HardFilter(_SafetyFilter):
+class HardFilter(SafetyFilter):
     """All conditions hard: u* = argmin ‖u − u^d‖² s.t. aᵀu ≥ b for every level, |u| ≤ u_max.
 
     One DAQP solve (``exit_flags == (flag,)``); if it is infeasible, the brake fallback.
@@ -296,7 +296,7 @@ class HardFilter(_SafetyFilter):
         return self._result(*u.tolist(), spans, (flag,), None)
 
 
-class PaperFilter(_SafetyFilter):
+class PaperFilter(SafetyFilter):
     """The paper's hierarchical CBF-QP as printed (section 3.2), for one or two levels.
 
     Stage 1 (intermediate input), the secondary level only, with the bounds:
@@ -411,7 +411,7 @@ class PaperFilter(_SafetyFilter):
         return self._result(*u.tolist(), spans, tuple(flags), None)
 
 
-class LexicographicFilter(_SafetyFilter):
+class LexicographicFilter(SafetyFilter):
     """Strict-priority filter for N levels (Escande, Mansard & Wieber 2014).
 
     Level 1 is hard. For k = 2..N, a slack stage finds the least violation of level k that the

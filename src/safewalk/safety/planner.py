@@ -1,0 +1,207 @@
+"""The safety planner: a double integrator filtered by prioritised CBFs, tracked by the robot.
+
+Planning model (paper section 3.2): x = [φ, φ̇] ∈ ℝ⁴, φ̈ = u, the horizontal pelvis position of
+a point robot. Each planner tick (``SafetyConfig.rate_hz``):
+
+1. Desired input from the goal reference: v^d = s · K_p (p^{R,d}(t) − φ), limited in norm to
+   the navigation speed, with s = max(0, 1 − ‖φ − p‖ / max_lead) (p the robot's pelvis): the
+   planner waits for a robot that lags it; then u^d = k_v (v^d − φ̇).
+2. One exponential-CBF condition per obstacle (``safety.cbf.barrier_constraint``, relative
+   degree 2 handled by ψ = ḣ + k₁h, ψ̇ + k₂ψ ≥ 0, affine in u), grouped into priority levels by
+   the estimator's order (heavier first, unknown first of all): the paper's filter takes the
+   first obstacle as primary and the rest as its secondary level; the lexicographic filter
+   one level per obstacle, with a tracking level (u = u^d) right below the primary, so that
+   reaching the goal outranks every obstacle but the first; the hard filter one level with
+   all.
+3. The filtered u is held over the tick and integrated exactly (zero-order hold):
+   φ ← φ + φ̇ dt + ½u dt², φ̇ ← φ̇ + u dt.
+4. The robot is handed the safe velocity with a position correction, v_cmd = φ̇ + k_t (φ − p),
+   which the H-LIP stepping layer tracks.
+
+The margin ζ_i = (r_i + d + e)² − r_i² of each obstacle makes h_i ≥ 0 at the planner state keep
+the robot's whole body clear, with d the robot's reach from its pelvis at box height and e its
+tracking deviation from the planner (both found from data by ``safewalk margin``). Pure numpy:
+no MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from safewalk.config import SafetyConfig
+from safewalk.safety.cbf import DiskBarrier, barrier_constraint, margin_for_extent
+from safewalk.safety.filter import (
+    FilterResult,
+    HardFilter,
+    LexicographicFilter,
+    PaperFilter,
+    SafetyFilter,
+)
+
+
+def make_filter(config: SafetyConfig) -> SafetyFilter:
+    """The filter named by ``config.filter`` with the configured bounds and gains."""
+    if config.filter == "paper":
+        return PaperFilter(config.accel_max, config.weight, k_brake=config.k_brake)
+    if config.filter == "lexicographic":
+        return LexicographicFilter(config.accel_max, k_brake=config.k_brake)
+    return HardFilter(config.accel_max, k_brake=config.k_brake)
+
+
+def priority_levels(order: Sequence[int], filter_name: str) -> list[list[int]]:
+    """Group obstacle indices (highest priority first) into the filter's levels.
+
+    Args:
+        order: Obstacle indices, highest priority first.
+        filter_name: ``"paper"`` (primary, then all others as one secondary level),
+            ``"lexicographic"`` (one level each) or ``"hard"`` (one level with all).
+
+    Returns:
+        The levels, highest first, each a list of obstacle indices.
+    """
+    order = list(order)
+    if not order:
+        return []
+    if filter_name == "paper":
+        return [order[:1], order[1:]] if len(order) > 1 else [order]
+    if filter_name == "lexicographic":
+        return [[i] for i in order]
+    return [order]
+
+
+@dataclass(frozen=True)
+class PlannerStep:
+    """What one planner tick produced (logged by the runner).
+
+    Attributes:
+        command: Velocity command for the robot, world x, y [m/s].
+        position: Planner position φ after the tick [m].
+        velocity: Planner velocity φ̇ after the tick [m/s].
+        desired_input: u^d [m/s²].
+        result: The filter's output (input, status, per-level slack, exit flags).
+        h: Barrier value of each obstacle at the planner state, with its margin [m²].
+        levels: The priority levels used, highest first (obstacle indices).
+    """
+
+    command: NDArray[np.float64]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    desired_input: NDArray[np.float64]
+    result: FilterResult
+    h: NDArray[np.float64]
+    levels: tuple[tuple[int, ...], ...]
+
+
+class SafetyPlanner:
+    """Double-integrator planner with a prioritised CBF safety filter.
+
+    Args:
+        config: Filter choice, gains and limits.
+        radii: Circumscribed footprint radius r_i of each obstacle [m].
+        speed_max: Norm limit on v^d [m/s].
+        position_gain: K_p of v^d = K_p (p^{R,d} − φ) [1/s].
+        velocity_box: Bounds (backward, forward, lateral) [m/s] on the planner velocity in
+            the heading frame, the paper's bounded velocity range: after each tick φ̇ is
+            clipped to them (what the robot can track; inside a margin the CBF alone would
+            ask for an arbitrarily fast escape). None: no bound.
+        heading: Heading defining the frame of ``velocity_box`` [rad].
+
+    Raises:
+        ValueError: On non-positive limits or gains, or negative radii.
+    """
+
+    def __init__(self, config: SafetyConfig, radii: Sequence[float], speed_max: float,
+                 position_gain: float, velocity_box: tuple[float, float, float] | None = None,
+                 heading: float = 0.0) -> None:
+        if not (speed_max > 0.0 and position_gain > 0.0):
+            raise ValueError(f"speed_max and position_gain must be > 0, got {speed_max!r}, "
+                             f"{position_gain!r}")
+        self.config = config
+        self.dt = 1.0 / config.rate_hz
+        self.speed_max = float(speed_max)
+        self.position_gain = float(position_gain)
+        self.radii = [float(r) for r in radii]
+        reach = config.extent + config.tracking_margin
+        self.margins = [margin_for_extent(r, reach) for r in self.radii]
+        self.filter = make_filter(config)
+        self.velocity_box = velocity_box
+        self._cos, self._sin = math.cos(heading), math.sin(heading)
+        self.position = np.zeros(2)
+        self.velocity = np.zeros(2)
+
+    def reset(self, position: NDArray[np.float64], velocity: NDArray[np.float64]) -> None:
+        """Start the planner at the robot's pelvis position and velocity [m, m/s]."""
+        self.position = np.array(position, float)[:2]
+        self.velocity = np.array(velocity, float)[:2]
+
+    def _clip_velocity(self, velocity: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.velocity_box is None:
+            return velocity
+        back, forward, lateral = self.velocity_box
+        c, s = self._cos, self._sin
+        sagittal = min(max(c * velocity[0] + s * velocity[1], -back), forward)
+        side = min(max(-s * velocity[0] + c * velocity[1], -lateral), lateral)
+        return np.array([c * sagittal - s * side, s * sagittal + c * side])
+
+    def barriers(self, centres: NDArray[np.float64]) -> list[DiskBarrier]:
+        """Disk barriers at the perceived obstacle centres (n, ≥2) [m]."""
+        return [DiskBarrier((float(c[0]), float(c[1])), r, z)
+                for c, r, z in zip(centres, self.radii, self.margins, strict=True)]
+
+    def step(self, reference: NDArray[np.float64], pelvis: NDArray[np.float64],
+             centres: NDArray[np.float64], obstacle_velocities: NDArray[np.float64],
+             order: Sequence[int]) -> PlannerStep:
+        """Advance one planner tick.
+
+        Args:
+            reference: Goal reference position p^{R,d}(t) [m].
+            pelvis: Robot pelvis x, y [m].
+            centres: Perceived obstacle centres (n, ≥2) [m].
+            obstacle_velocities: Perceived obstacle velocities (n, ≥2) [m/s].
+            order: Obstacle indices, highest priority first (every obstacle once).
+
+        Returns:
+            The command for the robot and the tick's record.
+        """
+        cfg = self.config
+        phi, phi_dot = self.position, self.velocity
+        lag = math.hypot(phi[0] - pelvis[0], phi[1] - pelvis[1])
+        scale = max(0.0, 1.0 - lag / cfg.max_lead)
+        v_des = self.position_gain * (np.asarray(reference[:2], float) - phi)
+        speed = math.hypot(v_des[0], v_des[1])
+        if speed > self.speed_max:
+            v_des *= self.speed_max / speed
+        u_des = cfg.velocity_gain * (scale * v_des - phi_dot)
+        state = np.concatenate((phi, phi_dot))
+        barriers = self.barriers(centres)
+        rows = []
+        h = np.empty(len(barriers))
+        for i, barrier in enumerate(barriers):
+            a, b, h[i] = barrier_constraint(state, barrier, cfg.k1, cfg.k2,
+                                            obstacle_velocities[i][:2])
+            rows.append((a, b))
+        levels = priority_levels(order, cfg.filter)
+        condition_levels = [[rows[i] for i in level] for level in levels]
+        if cfg.filter == "lexicographic" and len(condition_levels) > 1:
+            # Progress ranks between the primary and the lower obstacles (the paper's
+            # hierarchy: avoid the heavy box, reach the goal, then avoid the light one); without
+            # it, braking would satisfy every obstacle level and the filter would stall.
+            u0, u1 = float(u_des[0]), float(u_des[1])
+            tracking = [((1.0, 0.0), u0), ((-1.0, 0.0), -u0), ((0.0, 1.0), u1),
+                        ((0.0, -1.0), -u1)]
+            condition_levels.insert(1, tracking)
+        result = self.filter(state, u_des, condition_levels)
+        u = result.u
+        dt = self.dt
+        self.position = phi + phi_dot * dt + 0.5 * u * dt * dt
+        self.velocity = self._clip_velocity(phi_dot + u * dt)
+        for i, barrier in enumerate(barriers):
+            h[i] = barrier.value(self.position)
+        command = self.velocity + cfg.tracking_gain * (self.position - np.asarray(pelvis[:2]))
+        return PlannerStep(command, self.position.copy(), self.velocity.copy(), u_des, result,
+                           h, tuple(tuple(level) for level in levels))
