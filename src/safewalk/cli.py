@@ -7,6 +7,10 @@ Subcommands::
     safewalk scenario list
     safewalk scenario show SCENARIO [--set KEY=VALUE ...]
     safewalk bench [SCENARIO] [--seconds S] [--set KEY=VALUE ...]
+    safewalk sweep SCENARIO --n N --method M [M ...] --out DIR [--workers W]
+                   [--backend local|ray] [--ray-address ADDRESS] [--seed S] [--resume]
+                   [--set KEY=VALUE ...]
+    safewalk view SCENARIO [--method M] [--seed N] [--set KEY=VALUE ...]
 
 Exit codes: 0 the command completed (for ``run``: the episode ran to an end, whatever its status —
 reached, fell, timeout and diverged are results, not errors); 1 the simulation could not start
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -128,13 +133,21 @@ def _runner() -> ModuleType:
 
 
 def _start_errors() -> tuple[type[BaseException], ...]:
-    """Exceptions meaning "the run could not start": the robot model could not be found."""
-    try:
-        model = importlib.import_module("safewalk.robot.model")
-    except ImportError:
-        return ()
-    error = getattr(model, "ModelNotFoundError", None)
-    return (error,) if isinstance(error, type) and issubclass(error, BaseException) else ()
+    """Exceptions meaning "the run could not start": no robot model, or no OpenGL for video."""
+    errors = []
+    for module_name, name in (("safewalk.robot.model", "ModelNotFoundError"),
+                              ("safewalk.analysis.render", "RenderError")):
+        try:
+            error = getattr(importlib.import_module(module_name), name, None)
+        except ImportError:
+            continue
+        if isinstance(error, type) and issubclass(error, BaseException):
+            errors.append(error)
+    return tuple(errors)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _call_stack(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
@@ -160,7 +173,7 @@ def _fmt(value: object, fmt: str, unit: str = "") -> str:
     return f"{value:{fmt}}{unit}"
 
 
-def _print_summary(summary: Mapping[str, Any], out_dir: Path) -> None:
+def _print_summary(summary: Mapping[str, Any], out_dir: Path | None) -> None:
     print(f"status: {summary.get('status', 'n/a')}")
     print(f"goal error: {_fmt(summary.get('goal_error_m'), '.3f', ' m')}")
     print(f"time to goal: {_fmt(summary.get('time_to_goal_s'), '.2f', ' s')}")
@@ -168,7 +181,8 @@ def _print_summary(summary: Mapping[str, Any], out_dir: Path) -> None:
     scaled = saturation * 100.0 if isinstance(saturation, (int, float)) else None
     print(f"saturation: {_fmt(scaled, '.2f', ' % of ticks')}")
     print(f"real-time factor: {_fmt(summary.get('real_time_factor'), '.2f', 'x')}")
-    print(f"results: {out_dir}")
+    if out_dir is not None:
+        print(f"results: {out_dir}")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -180,6 +194,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     if out_dir.exists() and not out_dir.is_dir():
         raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    if args.video and not _has_display():
+        # MuJoCo's default GL backend (GLFW) needs a display; it reads MUJOCO_GL at import.
+        os.environ.setdefault("MUJOCO_GL", "egl")
     runner = _runner()
     summary = _call_stack(
         runner.run_episode,
@@ -191,6 +208,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     _print_summary(summary, out_dir)
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    if not _has_display():
+        raise _UsageError(
+            "view needs a display (DISPLAY and WAYLAND_DISPLAY are unset); record a video "
+            f"instead with 'safewalk run {args.scenario} --video --out DIR', or run the viewer "
+            "on a virtual display with 'xvfb-run safewalk view ...'")
+    runner = _runner()
+    episode = _call_stack(runner.Episode, scenario, method=args.method, seed=args.seed)
+    from safewalk.analysis import render
+
+    print("viewer open: the episode runs in real time; close the window to stop it")
+    summary = _call_stack(render.view_episode, episode)
+    if summary is None:
+        print("viewer closed before the end of the episode")
+    else:
+        _print_summary(summary, None)
     return 0
 
 
@@ -268,6 +305,17 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_cmd_run)
 
 
+def _add_view(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "view", help="watch one episode live in MuJoCo's interactive viewer (needs a display)")
+    _add_scenario_arguments(parser)
+    parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                        help=f"control method (default: {DEFAULT_METHOD})")
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
+                        help="random seed for perception noise (default: 0)")
+    parser.set_defaults(handler=_cmd_view)
+
+
 def _add_scenario(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("scenario", help="list built-in scenarios or show one resolved")
     actions = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -290,11 +338,124 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_cmd_bench)
 
 
+def _rate_text(rate: Mapping[str, Any] | None) -> str:
+    if rate is None:
+        return "n/a"
+    low, high = rate["ci95"]
+    return f"{100 * rate['rate']:.1f} % [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from safewalk import sweep
+
+    if args.ray_address is not None and args.backend != "ray":
+        raise _UsageError("argument --ray-address: only with --backend ray")
+    scenario, randomization = sweep.load_sweep_scenario(args.scenario, args.set)
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    try:
+        result = _call_stack(
+            sweep.run_sweep, scenario, randomization, n=args.n,
+            methods=list(dict.fromkeys(args.method)), out_dir=out_dir, seed=args.seed,
+            workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+            resume=args.resume, progress=True)
+    except sweep.SweepError as err:
+        raise _UsageError(str(err)) from err
+    for method, stats in result.report["methods"].items():
+        print(f"{method}: {stats['episodes']} episodes, success {_rate_text(stats['success'])}, "
+              f"falls {_rate_text(stats['fall'])}")
+    print(f"episodes done: {result.done}/{result.total}")
+    print(f"report: {out_dir / 'report.md'}")
+    if result.interrupted:
+        return _fail(f"interrupted with {result.done} of {result.total} episodes done (kept in "
+                     f"{out_dir / sweep.EPISODES_FILE}); to finish, run the same command again "
+                     "with --resume", 130)
+    return 0
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "sweep", help="Monte Carlo sweep: randomised episodes of a scenario, every method on "
+        "the same draws, with a report",
+        description="What is drawn comes from the scenario file's optional [randomize] table "
+        "(see safewalk.sweep.Randomization); --set randomize.KEY=VALUE changes it too.")
+    _add_scenario_arguments(parser)
+    parser.add_argument("--n", type=_positive_int, required=True, metavar="N",
+                        help="number of randomised episodes (draws)")
+    parser.add_argument("--method", nargs="+", choices=METHODS, required=True, metavar="M",
+                        help=f"control methods, each run on every draw: {', '.join(METHODS)}")
+    parser.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    parser.add_argument("--workers", type=_positive_int, default=None, metavar="W",
+                        help="episodes run at once (default: the number of CPUs; with ray, "
+                        "the cluster's CPUs)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local worker processes or Ray tasks (default: local)")
+    parser.add_argument("--ray-address", metavar="ADDRESS", default=None,
+                        help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray "
+                        "instance)")
+    parser.add_argument("--seed", type=_non_negative_int, default=0, metavar="S",
+                        help="sweep seed; episode i's seed is derived from it and i (default: 0)")
+    parser.add_argument("--resume", action="store_true",
+                        help="run only the episodes missing from DIR/episodes.jsonl")
+    parser.set_defaults(handler=_cmd_sweep)
+
+
+def _cmd_margin(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    from safewalk.analysis import margin
+    from safewalk.io import atomic_write_json, atomic_write_npz
+
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    report, samples = _call_stack(margin.study, n=args.n, n_validate=args.validate,
+                                  seed=args.seed, workers=args.workers, base=scenario)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out_dir / "margin.json", report)
+    atomic_write_npz(out_dir / "margin_samples.npz", **samples)
+    fit, ship = report["fit"], report["ship"]
+    print(f"fit on {fit['n_samples']} near samples from {args.n} runs: extent "
+          f"{fit['extent_m']:.3f} m, tracking margin {fit['tracking_margin_m']:.3f} m")
+    for i, check in enumerate(report["validation_rounds"], 1):
+        print(f"validation {i}: extent {check['extent_m']:.3f} m + tracking "
+              f"{check['tracking_margin_m']:.3f} m -> min clearance "
+              f"{check['min_clearance_m']:+.3f} m over {args.validate} fresh runs")
+    print(f"ship: controller.safety.extent = {ship['extent_m']}, "
+          f"controller.safety.tracking_margin = {ship['tracking_margin_m']} (paper box: zeta "
+          f"{ship['zeta_paper_box_m2']:.3f} m^2, safe distance "
+          f"{ship['safe_distance_paper_box_m']:.3f} m)")
+    print(f"results: {out_dir}")
+    return 0 if report["validated"] else _fail("the margin did not validate: the body still "
+                                               "reached into an obstacle's cylinder", 1)
+
+
+def _add_margin(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "margin", help="size the CBF margin (robot extent, tracking margin) from closed-loop "
+        "runs past a box, then validate it on fresh runs")
+    _add_scenario_arguments(parser, optional=True)
+    parser.add_argument("--n", type=_positive_int, default=16,
+                        help="fitting runs (default: 16)")
+    parser.add_argument("--validate", type=_positive_int, default=8,
+                        help="validation runs per round (default: 8)")
+    parser.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                        help="processes (default: the number of CPUs)")
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
+                        help="first seed of the draws (default: 0)")
+    parser.add_argument("--out", metavar="DIR", default="results/margin",
+                        help="output directory (default: results/margin)")
+    parser.set_defaults(handler=_cmd_margin)
+
+
 _COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_run,
+    _add_sweep,
     _add_estimate,
     _add_scenario,
     _add_bench,
+    _add_margin,
+    _add_view,
 )
 """Subcommand registrars, in help order (compare, sweep, estimate, view go here)."""
 
