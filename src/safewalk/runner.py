@@ -360,9 +360,7 @@ class Episode:
         """ζ_i of each box for the true-pelvis barrier (min_h) and for the planner [m²]."""
         safety = self.controller.safety
         out = {}
-        for i, (name, o) in enumerate(zip(self.scene.box_names, self.scenario.obstacles,
-                                          strict=True)):
-            r = footprint_radius(o.size[:2])
+        for i, (name, r) in enumerate(zip(self.scene.box_names, self._box_radii, strict=True)):
             out[name] = {"radius_m": r, "zeta_robot": self._barrier_threshold[i] - r * r}
             if safety is not None:
                 out[name]["zeta_planner"] = safety.margins[i]

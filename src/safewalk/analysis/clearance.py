@@ -1,15 +1,15 @@
-"""The robot's horizontal extent around its pelvis and its true clearance to boxes (metrics).
+"""The true clearance between the robot's legs and a box (ground truth for metrics).
 
 The CBFs act on one point, the horizontal pelvis position φ. For ``h ≥ 0`` to mean that no part
 of the robot touches a box, the margin ζ must cover how far the robot's geometry reaches from
-φ at box height (legs and feet). This module measures that reach from MuJoCo's collision
-geometry, which the controller never reads: it sizes ζ offline (``safewalk.safety.margin``)
-and checks runs.
+φ at box height (legs and feet). This module measures the gap between that geometry and a box's
+circumscribed cylinder from MuJoCo's collision geometry, which the controller never reads: the
+margin study (``safewalk.analysis.margin``) sizes ζ with it and the runner reports it.
 
 Cassie's leg collision geoms are capsules (shin, tarsus, foot). A capsule is the set of points
 within radius ρ of a segment [a, b]. Its part that can touch a box of height H is the part of
-the segment with z ≤ H + ρ; the horizontal distance from φ is convex along the segment, so its
-maximum is at an end of that clipped piece, and the capsule's reach is that maximum plus ρ.
+the segment with z ≤ H + ρ; the gap to a vertical cylinder is the horizontal distance from the
+cylinder's axis to that clipped segment, less ρ and the cylinder's radius.
 """
 
 from __future__ import annotations
@@ -42,40 +42,6 @@ def capsule_segments(model: mujoco.MjModel, data: mujoco.MjData,
     axes = data.geom_xmat[geoms].reshape(-1, 3, 3)[:, :, 2]
     half = model.geom_size[geoms, 1][:, None]
     return centres - half * axes, centres + half * axes, model.geom_size[geoms, 0].copy()
-
-
-def robot_extent(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np.intp],
-                 origin_xy: NDArray[np.float64], height: float) -> float:
-    """Largest horizontal distance from ``origin_xy`` of robot geometry below ``height`` [m].
-
-    Args:
-        model: Compiled model.
-        data: Data after a forward pass (geom poses current).
-        geoms: Capsule geoms to consider (``capsule_geoms``).
-        origin_xy: The reference point, usually the pelvis x, y [m].
-        height: Height of the obstacle tops [m]; geometry above it cannot touch them.
-
-    Returns:
-        max over capsules of (max horizontal distance of the clipped segment + radius) [m], or
-        0 when no geometry is that low.
-    """
-    a, b, radius = capsule_segments(model, data, geoms)
-    reach = 0.0
-    for i in range(len(radius)):
-        top = height + radius[i]
-        za, zb = a[i, 2], b[i, 2]
-        if min(za, zb) > top:
-            continue
-        ends = []
-        for p, q, zp, zq in ((a[i], b[i], za, zb), (b[i], a[i], zb, za)):
-            if zp <= top:
-                ends.append(p)
-            else:  # clip at z = top along the segment towards the low end
-                ends.append(p + (q - p) * ((zp - top) / (zp - zq)))
-        for end in ends:
-            reach = max(reach, float(np.hypot(end[0] - origin_xy[0], end[1] - origin_xy[1]))
-                        + float(radius[i]))
-    return reach
 
 
 def disk_clearance(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np.intp],

@@ -14,7 +14,6 @@ another set of fresh draws is run.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -22,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from safewalk.safety.cbf import footprint_radius
 from safewalk.safety.margin import MarginFit, fit_margin
 from safewalk.scenario import Obstacle, Scenario, load_scenario
 
@@ -121,7 +121,7 @@ def study(n: int = 16, n_validate: int = 8, seed: int = 0, workers: int = 1,
         statuses) and the raw samples (fit and validation series, concatenated).
     """
     base = base if base is not None else load_scenario("flat")
-    radius = 0.5 * math.hypot(BOX_SIZE[0], BOX_SIZE[1])
+    radius = footprint_radius(BOX_SIZE[:2])
     runs = _run_all(base, range(seed, seed + n), workers)
     cat = {k: np.concatenate([r[k] for r in runs])
            for k in ("pelvis_distance", "planner_distance", "clearance", "approaching")}
