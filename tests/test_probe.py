@@ -52,16 +52,43 @@ def test_leaving_the_standoff_restarts_the_dwell():
     assert planner.update(at, BOXES, HALF, step_completed=True).phase == "approach"
 
 
-def test_done_after_all_boxes():
-    cfg = ProbeConfig(dwell_steps=0, settle_steps=0)
-    planner = ProbePlanner(cfg)
+def _probe_both(planner):
     for box in (0, 1):
         at = planner.update(np.array([0.0, 0.4 * (2 * box - 1)]), BOXES, HALF, False).standoff
         assert planner.update(at, BOXES, HALF, step_completed=True).phase == "kick"
         planner.kick_finished()
         planner.update(at, BOXES, HALF, step_completed=True)
+    return at
+
+
+def test_done_after_all_boxes():
+    cfg = ProbeConfig(dwell_steps=0, settle_steps=0, return_to_start=False)
+    planner = ProbePlanner(cfg)
+    _probe_both(planner)
     assert planner.done
     assert planner.update(np.zeros(2), BOXES, HALF, False).phase == "done"
+
+
+def test_returns_to_the_start_before_done():
+    planner = ProbePlanner(ProbeConfig(dwell_steps=0, settle_steps=0))
+    at = _probe_both(planner)
+    assert planner.boxes_done and not planner.done
+    target = planner.update(at, BOXES, HALF, False)
+    assert target.phase == "return"
+    np.testing.assert_allclose(target.goal, [0.0, -0.4])  # where the first update saw it
+    assert planner.update(np.array([0.0, -0.38]), BOXES, HALF, False).phase == "done"
+    assert planner.done
+
+
+def test_settle_steps_back_from_the_standoff():
+    cfg = ProbeConfig(dwell_steps=0, settle_steps=3, retreat=0.15)
+    planner = ProbePlanner(cfg)
+    at = planner.update(np.array([0.0, -0.4]), BOXES, HALF, False).standoff
+    planner.update(at, BOXES, HALF, step_completed=True)
+    planner.kick_finished()
+    target = planner.update(at, BOXES, HALF, step_completed=False)
+    assert target.phase == "settle"
+    np.testing.assert_allclose(target.goal, target.standoff - [0.15, 0.0])
 
 
 def test_probe_config_rejects_bad_values():

@@ -11,8 +11,9 @@ from safewalk.scenario import load_scenario
 
 @pytest.fixture(scope="module")
 def probed():
-    # 16 s covers the walk to both standoffs, the two pokes and the settling steps.
-    return estimate_masses(load_scenario("paper", ["duration_s=16"]))
+    # 20 s covers the walk to both standoffs, the two pokes, the settling steps and the walk
+    # back to the start.
+    return estimate_masses(load_scenario("paper", ["duration_s=20"]))
 
 
 def test_probing_learns_the_order_without_falling(probed):

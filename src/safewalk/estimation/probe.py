@@ -7,11 +7,13 @@ where to stand and, once there, where the kicking swing foot should go. Frames: 
 
 Per box: ``approach`` (walk to a standoff point in front of the near face, with the kicking
 foot lined up on the face centre) → ``kick`` (the next swing of the kicking leg is retargeted
-through the face, ``kick_depth`` past it, at the swing's low height) → ``settle`` (step in place
-for ``settle_steps`` steps while the box slides to rest) → ``done``, or, when the box did not
-slide (its mass is still unknown), back to ``approach`` for a stronger poke, up to
-``max_pokes``. The controller reports the end of the kicking swing with
-:meth:`ProbePlanner.kick_finished`.
+through the face, ``kick_depth`` past it, at the swing's low height) → ``settle`` (step back by
+``retreat`` for ``settle_steps`` steps while the box slides to rest) → ``done``, or, when the
+box did not slide (its mass is still unknown), back to ``approach`` for a stronger poke, up to
+``max_pokes``. After the last box, ``return`` walks back to where probing started (with
+``return_to_start``), so that what follows, the safety planner, starts outside every box's
+margin rather than beside the box just kicked. The controller reports the end of the kicking
+swing with :meth:`ProbePlanner.kick_finished`.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ class ProbeTarget:
         kick_leg: Leg whose next swing is the kick (0 left, 1 right), or None.
         kick_target: Foot-centre target of that kick, world x, y [m], or None.
         box: Index of the box being probed, or None.
-        phase: ``approach``, ``kick``, ``settle`` or ``done``.
+        phase: ``approach``, ``kick``, ``settle``, ``return`` or ``done``.
     """
 
     standoff: np.ndarray | None
@@ -70,15 +72,22 @@ class ProbePlanner:
         self.phase = "approach"
         self._steps_in_phase = 0
         self._plan: tuple[np.ndarray, int, np.ndarray] | None = None
+        self._start: np.ndarray | None = None
+        self._returned = False
 
     def poke_count(self, box: int) -> int:
         """Pokes of ``box`` finished so far."""
         return self.pokes.get(box, 0)
 
     @property
-    def done(self) -> bool:
-        """Whether every box has been probed."""
+    def boxes_done(self) -> bool:
+        """Whether every box has been probed (the robot may still be walking back)."""
         return self._order is not None and self._current >= len(self._order)
+
+    @property
+    def done(self) -> bool:
+        """Whether probing is over: every box probed and, if configured, the robot back."""
+        return self.boxes_done and (not self.config.return_to_start or self._returned)
 
     def _local(self, xy: np.ndarray) -> np.ndarray:
         return np.array([self._c * xy[0] + self._s * xy[1], -self._s * xy[0] + self._c * xy[1]])
@@ -115,6 +124,12 @@ class ProbePlanner:
         if self._order is None:
             distance = np.linalg.norm(box_positions[:, :2] - pelvis, axis=1)
             self._order = [int(i) for i in np.argsort(distance)]
+            self._start = np.array(pelvis[:2], float)
+        if self.boxes_done and not self.done:
+            if np.linalg.norm(self._start - pelvis) < self.config.position_tolerance:
+                self._returned = True
+            else:
+                return ProbeTarget(self._start, self._start, None, None, None, "return")
         if self.done:
             return ProbeTarget(None, None, None, None, None, "done")
         box = self._order[self._current]
@@ -139,7 +154,9 @@ class ProbePlanner:
             return self.update(pelvis, box_positions, box_half_depths, False)
         kick = self.phase == "kick"
         goal = standoff
-        if self.phase == "approach":
+        if self.phase == "settle":
+            goal = standoff - self._world(np.array([self.config.retreat, 0.0]))
+        elif self.phase == "approach":
             # Cross over laterally well behind the boxes: sideways stepping drifts forward, and
             # a drift at the standoff's depth walks into them.
             lateral = self._local(standoff - pelvis)[1]
