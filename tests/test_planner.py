@@ -92,3 +92,12 @@ def test_bad_safety_config_names_the_key(kwargs, key):
 def test_safety_rate_must_divide_planner_rate():
     with pytest.raises(ValueError, match=r"controller\.safety\.rate_hz"):
         ControllerConfig(safety=SafetyConfig(rate_hz=300.0))
+
+
+def test_fixed_order_overrides_the_learnt_one():
+    boxes = np.array([[1.0, -0.4], [1.0, 0.4]])
+    planner = SafetyPlanner(SafetyConfig(), [RADIUS] * 2, speed_max=0.5, position_gain=1.0,
+                            fixed_order=(1, 0))
+    planner.reset(np.zeros(2), np.zeros(2))
+    step = planner.step(np.array([3.2, 0.0]), np.zeros(2), boxes, np.zeros((2, 2)), (0, 1))
+    assert step.levels == ((1,), (0,))

@@ -474,3 +474,19 @@ def test_random_values_only_raise_scenario_error(changes):
         assert str(err) and "\n" not in str(err)
     else:
         assert isinstance(s, Scenario)
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    ('["heavy", "ligth"]', "unknown obstacle 'ligth'.*did you mean 'light'"),
+    ('["heavy", "heavy"]', "twice"),
+    ('["heavy"]', "missing light"),
+])
+def test_fixed_safety_priority_must_name_every_obstacle_once(value, message):
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario("paper", [f"controller.safety.priority={value}"])
+    assert "controller.safety.priority" in str(err.value)
+
+
+def test_fixed_safety_priority_loads():
+    s = load_scenario("paper", ['controller.safety.priority=["light", "heavy"]'])
+    assert s.controller.safety.priority == ("light", "heavy")

@@ -8,7 +8,9 @@ validates a user's table against these dataclasses generically (unknown keys, ty
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 
 def _check_positive(owner: str, **values: float) -> None:
@@ -205,6 +207,13 @@ class ProbeConfig:
             (sideways stepping drifts forward; measured: 0.2 m over 1 s into the boxes) [m].
         transit_lateral_tolerance: Lateral offset below which the robot heads for the standoff
             itself [m].
+        retreat: While the kicked box settles, the robot steps this far back from the
+            standoff, so its feet leave the face (measured: stepping in place at the standoff,
+            the feet kept landing against an unmoved 15 kg box and the robot yawed and crept
+            into it) [m].
+        return_to_start: After the last box, walk back to where probing started before
+            heading for the goal (measured: handing over beside the last, kicked box left the
+            safety planner starting inside its margin, min h −0.13 m²).
         max_pokes: Pokes per box at most; a box whose mass is still unknown after a poke (it
             did not slide) is poked again [-]. Measured: a second poke with a 33 % longer reach
             on two unmoved 15 kg boxes (μ 0.54, 0.58) threw the robot over in both runs, so the
@@ -224,6 +233,8 @@ class ProbeConfig:
     foot_offset: float = 0.135
     transit_backoff: float = 0.25
     transit_lateral_tolerance: float = 0.10
+    retreat: float = 0.15
+    return_to_start: bool = True
     max_pokes: int = 1
     repoke_reach_gain: float = 0.33
 
@@ -233,6 +244,8 @@ class ProbeConfig:
                         position_tolerance=self.position_tolerance)
         if self.max_pokes < 1 or self.repoke_reach_gain < 0:
             raise ValueError("controller.probe.max_pokes must be >= 1 and repoke_reach_gain >= 0")
+        if self.retreat < 0:
+            raise ValueError(f"controller.probe.retreat must be >= 0 [m], got {self.retreat!r}")
         if self.dwell_steps < 0 or self.settle_steps < 0:
             raise ValueError("controller.probe.dwell_steps and settle_steps must be >= 0")
 
@@ -285,6 +298,9 @@ class SafetyConfig:
             ``safewalk margin``.
         k_brake: Gain of the brake fallback u = −k_brake φ̇ when the primary is infeasible
             [1/s].
+        priority: Obstacle names, highest priority first, to use instead of the order learnt
+            from the mass estimates (an ablation with known masses); empty: learnt. When set,
+            it must name every obstacle once.
     """
 
     filter: str = "paper"
@@ -299,6 +315,7 @@ class SafetyConfig:
     extent: float = 0.233
     tracking_margin: float = 0.047
     k_brake: float = 2.0
+    priority: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.filter not in SAFETY_FILTERS:
@@ -317,6 +334,62 @@ class SafetyConfig:
 
 
 SAFETY_FILTERS = ("paper", "lexicographic", "hard")
+DOB_KINDS = ("off", "paper", "state")
+DOB_HOLDS = ("velocity", "speed")
+DOB_STEP_INPUTS = ("measured", "commanded")
+
+
+@dataclass(frozen=True)
+class DobConfig:
+    """Disturbance observer on the H-LIP stepping law (``safewalk.gait.dob``).
+
+    Only the ``cbf-dob`` method runs an observer; ``baseline`` and ``cbf`` step with the plain
+    H-LIP law whatever ``kind`` says, and ``kind = "off"`` turns ``cbf-dob`` into ``cbf`` (an
+    ablation). The controller runs one observer per plane (sagittal, lateral) in the heading
+    frame, updated at every touchdown. Measured at 0.3 m/s on flat ground (``walk``, 15 s): with
+    the measured step input every kind lowers the walking speed to about 0.23 m/s, the speed
+    gain then sitting at ``hlip.speed_gain_max``.
+
+    Attributes:
+        kind: ``"paper"`` (the paper's DOB on the pre-impact velocity, ``VelocityDob``),
+            ``"state"`` (state-space estimator with orbit shift, ``StateDob``) or ``"off"``.
+        cutoff_hz: Q-filter cutoff of each first-order section [Hz]; in (0, 1/(2T)) with the
+            step period T = ``hlip.t_ssp`` + ``hlip.t_dsp`` (checked while a kind is set).
+        order: Q-filter order n >= 1 [-] (the relative degree of the step-to-step plant).
+        hold: For ``"state"``: ``"velocity"`` (the step cancels the matched part, the
+            pre-impact velocity is kept) or ``"speed"`` (the mean step is kept, the whole
+            estimate shifts the target orbit); unused by ``"paper"``.
+        step_input: The step u_{k−1} the observers are fed with the state x_k: ``"measured"``
+            (the realised ankle-to-ankle step: a foot that lands off target is no disturbance,
+            the estimate holds what acts on the COM) or ``"commanded"`` (the law's last
+            command of that swing, after the clamps: landing errors, e.g. a foot stopped by
+            a box, count as a matched disturbance, as for a DOB on the plant input). Measured
+            on ``paper``: with ``"commanded"`` the paper's DOB walked the robot into a box
+            (falls in 10 of 10 runs, 8 of them before probing), hence the default.
+    """
+
+    kind: Literal["off", "paper", "state"] = "state"
+    cutoff_hz: float = 0.4
+    order: int = 2
+    hold: Literal["velocity", "speed"] = "velocity"
+    step_input: Literal["measured", "commanded"] = "measured"
+
+    def __post_init__(self) -> None:
+        if self.kind not in DOB_KINDS:
+            raise ValueError(f"controller.dob.kind must be one of "
+                             f"{', '.join(repr(k) for k in DOB_KINDS)}, got {self.kind!r}")
+        if self.hold not in DOB_HOLDS:
+            raise ValueError(f"controller.dob.hold must be one of "
+                             f"{', '.join(repr(h) for h in DOB_HOLDS)}, got {self.hold!r}")
+        if self.step_input not in DOB_STEP_INPUTS:
+            raise ValueError(f"controller.dob.step_input must be one of "
+                             f"{', '.join(repr(i) for i in DOB_STEP_INPUTS)}, "
+                             f"got {self.step_input!r}")
+        if isinstance(self.order, bool) or not isinstance(self.order, int) or self.order < 1:
+            raise ValueError(f"controller.dob.order must be an integer >= 1, got {self.order!r}")
+        if not (math.isfinite(self.cutoff_hz) and self.cutoff_hz > 0.0):
+            raise ValueError(f"controller.dob.cutoff_hz must be finite and > 0 [Hz], "
+                             f"got {self.cutoff_hz!r}")
 
 
 @dataclass(frozen=True)
@@ -332,8 +405,17 @@ class ControllerConfig:
     probe: ProbeConfig = field(default_factory=ProbeConfig)
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    dob: DobConfig = field(default_factory=DobConfig)
 
     def __post_init__(self) -> None:
         ratio = self.rates.planner_hz / self.safety.rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ValueError("controller.safety.rate_hz must divide controller.rates.planner_hz")
+        # The Q-filter runs once per step: a cutoff at or above the step-rate Nyquist frequency
+        # 1/(2T) has no meaning (DESIGN.md 3 item 5).
+        period = self.hlip.t_ssp + self.hlip.t_dsp
+        if self.dob.kind != "off" and not self.dob.cutoff_hz < 0.5 / period:
+            raise ValueError(
+                f"controller.dob.cutoff_hz must be below the step-rate Nyquist frequency "
+                f"1/(2T) = {0.5 / period:.3g} Hz (T = controller.hlip.t_ssp + t_dsp = "
+                f"{period:.3g} s), got {self.dob.cutoff_hz!r}")

@@ -12,7 +12,9 @@ Gait: after a double-support shift of the COM onto the first stance foot's P2 mi
 the robot walks in single support (T_DSP = 0 by default), switching stance at the end of the
 step or once past ``swing.early_touchdown_phase`` when the swing foot's touch sensor fires. The
 step length per plane is the H-LIP law u = u^H + K (x̂⁻ − x^H), re-planned every planner tick
-on the pre-impact state x̂⁻ predicted in closed form over the time left in the step.
+on the pre-impact state x̂⁻ predicted in closed form over the time left in the step. With the
+``cbf-dob`` method a disturbance observer per plane (``safewalk.gait.dob``) adds a correction to
+each step before the step-length clamps (``_step_lengths``).
 
 Outputs (single support, 11 rows): pelvis x, y held at their measured values (zero error,
 measured velocity: the underactuated LIP directions must not be "corrected" through the stance
@@ -34,13 +36,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from safewalk.config import ControllerConfig
+from safewalk.config import ControllerConfig, DobConfig
 from safewalk.estimation.online import (
     DerivativeFilter,
     OnlineEstimator,
     contact_force_from_residual,
 )
 from safewalk.estimation.probe import ProbePlanner, ProbeTarget
+from safewalk.gait.dob import StateDob, StepObserver, VelocityDob
 from safewalk.gait.hlip import (
     HlipModel,
     StepPlanner,
@@ -135,13 +138,15 @@ class WalkingController:
         safety: Optional CBF safety planner between the goal reference and the stepping
             layer (the ``cbf`` methods); it needs ``box_observer``. With probing it takes
             over once every box is probed, using the estimator's priority order.
+        dob: Run the disturbance observers of ``config.dob`` on the stepping law, one per
+            plane (the ``cbf-dob`` method); none run when its kind is ``"off"``.
     """
 
     def __init__(self, scene: Scene, config: ControllerConfig, goal: np.ndarray,
                  heading: float = 0.0, probe: ProbePlanner | None = None,
                  box_observer: BoxSource | None = None,
                  box_frictions: Sequence[float] = (),
-                 safety: SafetyPlanner | None = None) -> None:
+                 safety: SafetyPlanner | None = None, dob: bool = False) -> None:
         self.scene = scene
         self.model = scene.model
         self.index = scene.index
@@ -161,6 +166,17 @@ class WalkingController:
         self.hlip = HlipModel(hc.z0, hc.t_ssp, hc.t_dsp)
         self.gain = lqr_gain(self.hlip, q=hc.lqr_q, r=hc.lqr_r)
         self._stepping = StepPlanner(self.hlip, self.gain)
+        # Disturbance observers on the stepping law, (sagittal, lateral), and the correction
+        # they add to the current swing's step [m] (zero without them).
+        self.observers: tuple[StepObserver, StepObserver] | None = None
+        if dob and config.dob.kind != "off":
+            self.observers = (_make_observer(config.dob, self.hlip, self.gain),
+                              _make_observer(config.dob, self.hlip, self.gain))
+        self.dob_correction = np.zeros(2)
+        # The step of the last touchdown as the observers see it (``dob.step_input``), and the
+        # law's latest step command (x, y), heading frame [m].
+        self._dob_step = np.zeros(2)
+        self._step_command = np.zeros(2)
         # Orbits are linear in (velocity, width): tabulate the unit responses once instead of
         # solving the 2x2 fixed-point systems every planner tick.
         self._p1_unit = p1_orbit(self.hlip, 1.0)[0]
@@ -244,6 +260,12 @@ class WalkingController:
         """Initialise the gait from the current (standing, double-support) state."""
         self._tick = 0
         self.gait = GaitState(speed_gain=np.zeros(2), last_step=np.zeros(2))
+        if self.observers is not None:
+            for observer in self.observers:
+                observer.reset()
+        self.dob_correction[:] = 0.0
+        self._dob_step[:] = 0.0
+        self._step_command[:] = 0.0
         self.kin.update(data)
         pelvis = data.qpos[0:2].copy()
         self.navigator = Navigator(pelvis, self.goal, self.config.navigation,
@@ -447,13 +469,24 @@ class WalkingController:
         self._step_start_time = data.time
         self._swing_lifted = False
 
-    def _switch_stance(self, data: mujoco.MjData) -> None:
+    def _switch_stance(self, data: mujoco.MjData, com_vel: np.ndarray) -> None:
         gait = self.gait
         kin = self.kin
         old_stance = gait.stance
         new_stance = 1 - old_stance
+        if self.observers is not None:
+            # Touchdown k: the pre-impact state x_k on the old stance follows the step u_{k−1}
+            # of the previous touchdown. The correction for the coming step is recomputed every
+            # tick by _step_lengths, so the one returned here is not kept.
+            x_pre = self._preimpact_state(com_vel)
+            for plane, observer in enumerate(self.observers):
+                observer.correction(x_pre[2 * plane:2 * plane + 2], float(self._dob_step[plane]))
         step_world = kin.ankle_pos[new_stance][:2] - kin.ankle_pos[old_stance][:2]
         gait.last_step = self._to_local(step_world)
+        if self.observers is not None:
+            # u_k: the step realised now, or the last command of the swing that just ended.
+            measured = self.config.dob.step_input == "measured"
+            self._dob_step[:] = gait.last_step if measured else self._step_command
         # Per-step adaptation of a speed gain g on the orbit velocity, v_orbit = (1 + g) v_d
         # (DESIGN.md 4d): the H-LIP pivot is not where the model puts it, which biases the
         # realised speed like a wrong gain. A gain, unlike an additive integral, cannot keep the
@@ -499,40 +532,17 @@ class WalkingController:
         swing_cfg = self.config.swing
         if phase >= swing_cfg.late_touchdown_phase or (
                 self._swing_lifted and touching and phase > swing_cfg.early_touchdown_phase):
-            self._switch_stance(data)
+            self._switch_stance(data, com_vel)
             swing = 1 - gait.stance
             phase = gait.step_time / hc.t_ssp
         stance = gait.stance
-        # H-LIP state per plane in the heading frame (scalar math: this runs at the planner
-        # rate), predicted in closed form to the end of the step. With the stance toe passive
-        # the ground force passes through the ankle: that is the pivot.
         c, s = self._heading_cos, self._heading_sin
         pivot_x, pivot_y = kin.ankle_pos[stance, 0], kin.ankle_pos[stance, 1]
-        dx, dy = kin.com[0] - pivot_x, kin.com[1] - pivot_y
-        p_x, p_y = c * dx + s * dy, -s * dx + c * dy
-        v_x, v_y = c * com_vel[0] + s * com_vel[1], -s * com_vel[0] + c * com_vel[1]
-        lam = self.hlip.lam
-        time_left = max(hc.t_ssp - gait.step_time, 0.0)
-        ch, sh = math.cosh(lam * time_left), math.sinh(lam * time_left)
-        p_pre_x, v_pre_x = p_x * ch + v_x * sh / lam, p_x * lam * sh + v_x * ch
-        p_pre_y, v_pre_y = p_y * ch + v_y * sh / lam, p_y * lam * sh + v_y * ch
+        x_pre = self._preimpact_state(com_vel)
         self.desired_velocity = self._navigate(data, com_vel)
         vel_x = float(self.desired_velocity[0] * (1.0 + gait.speed_gain[0]))
         vel_y = float(self.desired_velocity[1] * (1.0 + gait.speed_gain[1]))
-        # Target orbits (linear in velocity and width, tabulated in __init__). Left swing
-        # (right stance) takes step u_a after the pre-impact state x_a, the right swing u_b.
-        period, width = self.hlip.step_period, hc.step_width
-        x_star = vel_x * self._p1_unit
-        side = 0 if swing == LEFT else 1
-        x_lat = vel_y * self._p2_velocity[side] + width * self._p2_width[side]
-        u_lat = vel_y * period + (width if swing == LEFT else -width)
-        step_x = self._stepping.step((p_pre_x, v_pre_x), x_star, vel_x * period)
-        step_y = self._stepping.step((p_pre_y, v_pre_y), x_lat, u_lat)
-        step_x = min(max(step_x, -hc.step_x_max), hc.step_x_max)
-        if swing == LEFT:
-            step_y = min(max(step_y, hc.step_y_min), hc.step_y_max)
-        else:
-            step_y = min(max(step_y, -hc.step_y_max), -hc.step_y_min)
+        step_x, step_y = self._step_lengths(x_pre, vel_x, vel_y, swing)
         # Landing point of the ankle, tracked at the foot centre.
         off_x = step_x + kin.ankle_to_centre[swing, 0]
         off_y = step_y + kin.ankle_to_centre[swing, 1]
@@ -579,6 +589,85 @@ class WalkingController:
         roles = ("stance", "swing") if stance == LEFT else ("swing", "stance")
         self._set_gains(roles)
 
+    def _preimpact_state(self, com_vel: np.ndarray) -> tuple[float, float, float, float]:
+        """H-LIP pre-impact state per plane on the current stance, heading frame.
+
+        The COM relative to the stance ankle (with the stance toe passive the ground force
+        passes through the ankle: that is the pivot), predicted in closed form to the nominal
+        end of the step (the measured state once the step is past it). Scalar math: this runs
+        at the planner rate.
+
+        Args:
+            com_vel: COM velocity, world (3,) [m/s].
+
+        Returns:
+            ``(p_x, v_x, p_y, v_y)`` [m, m/s, m, m/s].
+        """
+        kin, stance = self.kin, self.gait.stance
+        c, s = self._heading_cos, self._heading_sin
+        dx, dy = kin.com[0] - kin.ankle_pos[stance, 0], kin.com[1] - kin.ankle_pos[stance, 1]
+        p_x, p_y = c * dx + s * dy, -s * dx + c * dy
+        v_x, v_y = c * com_vel[0] + s * com_vel[1], -s * com_vel[0] + c * com_vel[1]
+        lam = self.hlip.lam
+        time_left = max(self.config.hlip.t_ssp - self.gait.step_time, 0.0)
+        ch, sh = math.cosh(lam * time_left), math.sinh(lam * time_left)
+        return (p_x * ch + v_x * sh / lam, p_x * lam * sh + v_x * ch,
+                p_y * ch + v_y * sh / lam, p_y * lam * sh + v_y * ch)
+
+    def _step_lengths(self, x_pre: tuple[float, float, float, float], vel_x: float,
+                      vel_y: float, swing: int) -> tuple[float, float]:
+        """Step of the current swing per plane: H-LIP law, observer correction, then clamps.
+
+        The law is u = u^H + K (x̂⁻ − x^H) on the target orbit of each plane (P1 sagittal,
+        P2 lateral). With observers, their correction for the predicted pre-impact state is
+        added before the clamps, so the step-length limits hold whatever they estimate; it is
+        previewed every tick and committed at touchdown (``_switch_stance``) with the state
+        then measured.
+
+        The lateral observer sees the raw heading-frame lateral state and step, signs
+        alternating with the stance: the step-to-step relation x_{k+1} = A x_k + B u_k holds
+        for any step sequence, so the P2 orbit leaves a zero residual and the estimate is the
+        disturbance that is constant in the heading frame (a sideways push, a box pushed
+        aside), which shifts both steps the same way. Mirroring one stance's state and step
+        would break that relation (the mirrored sequence obeys −A, −B); a disturbance that
+        alternates with the stance is near the step-rate Nyquist frequency, which the Q-filter
+        attenuates.
+
+        Args:
+            x_pre: Predicted pre-impact state ``(p_x, v_x, p_y, v_y)`` [m, m/s, m, m/s].
+            vel_x: Orbit velocity along the heading [m/s].
+            vel_y: Orbit velocity across the heading [m/s].
+            swing: Swing leg (0 left, 1 right).
+
+        Returns:
+            ``(step_x, step_y)`` from the stance ankle, heading frame [m].
+        """
+        hc = self.config.hlip
+        # Target orbits (linear in velocity and width, tabulated in __init__). Left swing
+        # (right stance) takes step u_a after the pre-impact state x_a, the right swing u_b.
+        period, width = self.hlip.step_period, hc.step_width
+        x_star = vel_x * self._p1_unit
+        side = 0 if swing == LEFT else 1
+        x_lat = vel_y * self._p2_velocity[side] + width * self._p2_width[side]
+        u_lat = vel_y * period + (width if swing == LEFT else -width)
+        step_x = self._stepping.step(x_pre[0:2], x_star, vel_x * period)
+        step_y = self._stepping.step(x_pre[2:4], x_lat, u_lat)
+        observers = self.observers
+        if observers is not None:
+            last, correction = self._dob_step, self.dob_correction
+            correction[0] = observers[0].preview(x_pre[0:2], float(last[0]))
+            correction[1] = observers[1].preview(x_pre[2:4], float(last[1]))
+            step_x += float(correction[0])
+            step_y += float(correction[1])
+        step_x = min(max(step_x, -hc.step_x_max), hc.step_x_max)
+        if swing == LEFT:
+            step_y = min(max(step_y, hc.step_y_min), hc.step_y_max)
+        else:
+            step_y = min(max(step_y, -hc.step_y_max), -hc.step_y_min)
+        if observers is not None:
+            self._step_command[0], self._step_command[1] = step_x, step_y
+        return step_x, step_y
+
     def _solve(self, data: mujoco.MjData, task_jac: np.ndarray, error: np.ndarray,
                velocity: np.ndarray, constraints: np.ndarray, ff_rows: np.ndarray,
                ff_extends_ik: bool, passive: np.ndarray, ff_rcond: float) -> None:
@@ -591,3 +680,19 @@ class WalkingController:
         self.qdot_des = qdot[motors]
         self.tau_ff = tau_ff
         self.ik_rank = rank
+
+
+def _make_observer(config: DobConfig, model: HlipModel, gain: np.ndarray) -> StepObserver:
+    """The disturbance observer of one plane for a kind other than ``"off"``.
+
+    Args:
+        config: Observer parameters.
+        model: Nominal H-LIP of the gait.
+        gain: Stepping gain K [1, s].
+
+    Returns:
+        ``VelocityDob`` for ``"paper"``, ``StateDob`` for ``"state"``.
+    """
+    if config.kind == "paper":
+        return VelocityDob(model, config.cutoff_hz, config.order)
+    return StateDob(model, gain, config.cutoff_hz, config.order, config.hold)

@@ -37,6 +37,8 @@ from safewalk.world.scene import BoxSpec, Scene, build_scene
 
 METHODS = ("baseline", "cbf", "cbf-dob")
 SAFE_METHODS = ("cbf", "cbf-dob")  # methods with probing and the CBF safety planner
+DOB_METHODS = ("cbf-dob",)  # methods with the disturbance observer on the stepping law
+DOB_PLANES = ("sagittal", "lateral")
 FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
 LOG_RATE_HZ = 100.0
@@ -63,6 +65,8 @@ class EpisodeMetrics:
     min_clearance_probing: dict[str, float] = field(default_factory=dict)
     filter_status: dict[str, int] = field(default_factory=dict)
     max_slack: float = 0.0
+    max_dob_correction: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    max_dob_estimate: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 class Episode:
@@ -70,7 +74,9 @@ class Episode:
 
     Args:
         scenario: Validated scenario.
-        method: ``baseline`` (H-LIP + WBC); the safety methods build on it.
+        method: ``baseline`` (H-LIP + WBC); ``cbf`` adds probing and the CBF safety planner
+            (both only with obstacles), ``cbf-dob`` the disturbance observer of
+            ``controller.dob`` on top (without obstacles it is the baseline with the DOB).
         seed: Random seed (perception noise, jitter).
         probing: Whether the robot probes the boxes first; None: as the method does (the
             safety methods always probe, the baseline when ``controller.probe.enabled``).
@@ -80,10 +86,6 @@ class Episode:
                  probing: bool | None = None) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
-        if method == "cbf-dob":
-            raise NotImplementedError(
-                f"argument --method: {method!r} is not available yet; 'baseline' and 'cbf' run "
-                "in this version")
         self.scenario = scenario
         self.method = method
         self.seed = seed
@@ -107,7 +109,9 @@ class Episode:
         safety = (SafetyPlanner(cfg.safety, radii, nav.speed_max, nav.kp,
                                 velocity_box=(nav.backward_speed_max, nav.speed_max,
                                               nav.lateral_speed_max),
-                                heading=scenario.start_yaw)
+                                heading=scenario.start_yaw,
+                                fixed_order=[[o.name for o in scenario.obstacles].index(name)
+                                             for name in cfg.safety.priority])
                   if safe_method and scenario.obstacles else None)
         self.box_observer = BoxObserver(self.model, self.scene.box_bodies, scenario.perception,
                                         np.random.default_rng([seed, 1]))
@@ -119,7 +123,8 @@ class Episode:
         self.controller = WalkingController(
             self.scene, cfg, np.asarray(scenario.goal), heading=scenario.start_yaw,
             probe=probe, box_observer=self._box_view if probe or safety else None,
-            box_frictions=[o.friction for o in scenario.obstacles], safety=safety)
+            box_frictions=[o.friction for o in scenario.obstacles], safety=safety,
+            dob=method in DOB_METHODS)
         names = [o.name for o in scenario.obstacles]
         self.metrics = EpisodeMetrics(**{key: dict.fromkeys(names, math.inf) for key in (
             "min_h", "min_h_probing", "min_h_planner", "min_clearance",
@@ -142,7 +147,7 @@ class Episode:
         self.log: dict[str, list] = {k: [] for k in (
             "t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque", "push",
             "boxes", "probe_box", "h", "clearance", "planner", "h_planner", "filter_status",
-            "slack", "priority")}
+            "slack", "priority", "dob_correction", "dob_estimate")}
 
     def _box_view(self, data: mujoco.MjData) -> BoxView:
         """Perceived boxes (with the scenario's sensor noise) and their footprint geometry.
@@ -231,9 +236,17 @@ class Episode:
         pelvis_xy = d.qpos[0:2]
         if metrics.reached_time is None and np.linalg.norm(pelvis_xy - goal) <= tolerance:
             metrics.reached_time = float(d.time)
+        observers = ctrl.observers
+        if observers is not None:
+            np.maximum(metrics.max_dob_correction, np.abs(ctrl.dob_correction),
+                       out=metrics.max_dob_correction)
         if ctrl.gait.step_count != self._last_step_count:
             self._last_step_count = ctrl.gait.step_count
             metrics.step_lengths_x.append(float(ctrl.gait.last_step[0]))
+            if observers is not None:
+                np.maximum(metrics.max_dob_estimate,
+                           np.abs([o.matched_estimate for o in observers]),
+                           out=metrics.max_dob_estimate)
         # Probing touches the boxes on purpose: its barrier values are kept apart from those
         # of the navigation phase, which the safety filter is responsible for.
         probing = ctrl.probe is not None and not ctrl.probe.done
@@ -301,6 +314,14 @@ class Episode:
             order = ctrl.estimator.order if ctrl.estimator is not None else ()
             log["priority"].append(np.array(
                 list(order) + [-1] * (n_box - len(order)), dtype=int)[:n_box])
+            # The correction added to the current step and the step-equivalent estimate d̂ per
+            # plane (sagittal, lateral) [m]; NaN without observers.
+            if observers is None:
+                log["dob_correction"].append(np.full(2, np.nan))
+                log["dob_estimate"].append(np.full(2, np.nan))
+            else:
+                log["dob_correction"].append(ctrl.dob_correction.copy())
+                log["dob_estimate"].append(np.array([o.matched_estimate for o in observers]))
 
     def _summary(self, status: str, wall: float) -> dict[str, Any]:
         d, metrics, scenario = self.data, self.metrics, self.scenario
@@ -339,6 +360,7 @@ class Episode:
             "filter_status_counts": dict(sorted(metrics.filter_status.items())),
             "max_filter_slack": metrics.max_slack,
             "priority": self._priority_names(),
+            "dob": self._dob_summary(),
             "mass_estimates_kg": self._mass_estimates(),
             "mass_estimates_by_method": self._mass_estimates_by_method(),
             "force_estimate": self._force_quality(),
@@ -365,6 +387,19 @@ class Episode:
             if safety is not None:
                 out[name]["zeta_planner"] = safety.margins[i]
         return out
+
+    def _dob_summary(self) -> dict[str, Any] | None:
+        """The observers' parameters and largest |correction|, |d̂| per plane [m]; None if off."""
+        if self.controller.observers is None:
+            return None
+        cfg = self.scenario.controller.dob
+        metrics = self.metrics
+        return {"kind": cfg.kind, "cutoff_hz": cfg.cutoff_hz, "order": cfg.order,
+                "hold": cfg.hold, "step_input": cfg.step_input,
+                "max_abs_correction_m": dict(zip(DOB_PLANES, metrics.max_dob_correction.tolist(),
+                                                 strict=True)),
+                "max_abs_estimate_m": dict(zip(DOB_PLANES, metrics.max_dob_estimate.tolist(),
+                                               strict=True))}
 
     def _priority_names(self) -> list[str]:
         est = self.controller.estimator

@@ -345,6 +345,7 @@ class Scenario:
             _check_extent(key, getattr(self, key))
         _check_finite("start_yaw", (self.start_yaw,))
         self._check_obstacles()
+        self._check_priority()
         for i, push in enumerate(self.pushes):
             if push.start_s >= self.duration_s:
                 raise ScenarioError(
@@ -354,6 +355,27 @@ class Scenario:
                     path=("pushes", i, "start_s"),
                     related=(("duration_s",),),
                 )
+
+    def _check_priority(self) -> None:
+        """A fixed safety priority names every obstacle exactly once."""
+        priority = self.controller.safety.priority
+        if not priority:
+            return
+        names = [o.name for o in self.obstacles]
+        path = ("controller", "safety", "priority")
+        for i, name in enumerate(priority):
+            if name not in names:
+                close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ScenarioError(
+                    f"names an unknown obstacle {name!r} (obstacles: "
+                    f"{', '.join(names) or 'none'}){hint}", path=(*path, i))
+            if name in priority[:i]:
+                raise ScenarioError(f"names obstacle {name!r} twice", path=(*path, i))
+        if len(priority) != len(names):
+            missing = [n for n in names if n not in priority]
+            raise ScenarioError(f"must name every obstacle; missing {', '.join(missing)}",
+                                path=path)
 
     def _check_obstacles(self) -> None:
         """Unique names; no box overlaps another, the start disk or contains the goal."""

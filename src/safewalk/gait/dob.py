@@ -241,6 +241,10 @@ class StepObserver(Protocol):
 
     model: HlipModel
 
+    @property
+    def matched_estimate(self) -> float:
+        """Current step-equivalent (matched) disturbance estimate d̂ [m]."""
+
     def correction(self, x_pre: Sequence[float], applied_step: float) -> float:
         """Update with the step-k measurement and return the correction to add to u^R_k [m]."""
 
@@ -308,6 +312,11 @@ class VelocityDob:
     def estimate(self) -> float:
         """Current filtered disturbance estimate d̂ [m] (step-equivalent)."""
         return self._stages[-1]
+
+    @property
+    def matched_estimate(self) -> float:
+        """The estimate d̂ [m]: this DOB explains everything as a step disturbance."""
+        return self.estimate
 
     def _update(
         self, y: Value, applied_step: Value, y1: Value, y2: Value, stages: Sequence[Value]

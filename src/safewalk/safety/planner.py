@@ -110,6 +110,8 @@ class SafetyPlanner:
             clipped to them (what the robot can track; inside a margin the CBF alone would
             ask for an arbitrarily fast escape). None: no bound.
         heading: Heading defining the frame of ``velocity_box`` [rad].
+        fixed_order: Obstacle indices, highest priority first, that replace the order passed
+            to :meth:`step` (``controller.safety.priority``); empty: use the passed order.
 
     Raises:
         ValueError: On non-positive limits or gains, or negative radii.
@@ -117,7 +119,7 @@ class SafetyPlanner:
 
     def __init__(self, config: SafetyConfig, radii: Sequence[float], speed_max: float,
                  position_gain: float, velocity_box: tuple[float, float, float] | None = None,
-                 heading: float = 0.0) -> None:
+                 heading: float = 0.0, fixed_order: Sequence[int] = ()) -> None:
         if not (speed_max > 0.0 and position_gain > 0.0):
             raise ValueError(f"speed_max and position_gain must be > 0, got {speed_max!r}, "
                              f"{position_gain!r}")
@@ -130,6 +132,7 @@ class SafetyPlanner:
         self.margins = [margin_for_extent(r, reach) for r in self.radii]
         self.filter = make_filter(config)
         self.velocity_box = velocity_box
+        self.fixed_order = tuple(fixed_order)
         self._cos, self._sin = math.cos(heading), math.sin(heading)
         self.position = np.zeros(2)
         self.velocity = np.zeros(2)
@@ -185,7 +188,7 @@ class SafetyPlanner:
             a, b, h[i] = barrier_constraint(state, barrier, cfg.k1, cfg.k2,
                                             obstacle_velocities[i][:2])
             rows.append((a, b))
-        levels = priority_levels(order, cfg.filter)
+        levels = priority_levels(self.fixed_order or order, cfg.filter)
         condition_levels = [[rows[i] for i in level] for level in levels]
         if cfg.filter == "lexicographic" and len(condition_levels) > 1:
             # Progress ranks between the primary and the lower obstacles (the paper's
