@@ -60,3 +60,11 @@ def test_fall_is_detected_and_ends_the_run():
 def test_unknown_method_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown method"):
         Episode(load_scenario("flat"), method="teleport")
+
+
+def test_stop_after_goal_ends_the_episode_early():
+    scenario = load_scenario("flat", ["goal=[0.05,0.0]", "stop_after_goal_s=0.2",
+                                      "duration_s=5.0"])
+    summary = Episode(scenario).run()
+    assert summary["status"] == "reached"
+    assert summary["sim_time_s"] == pytest.approx(0.2, abs=0.01)

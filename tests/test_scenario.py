@@ -490,3 +490,8 @@ def test_fixed_safety_priority_must_name_every_obstacle_once(value, message):
 def test_fixed_safety_priority_loads():
     s = load_scenario("paper", ['controller.safety.priority=["light", "heavy"]'])
     assert s.controller.safety.priority == ("light", "heavy")
+
+
+def test_stop_after_goal_must_be_positive():
+    with pytest.raises(ScenarioError, match="stop_after_goal_s"):
+        load_scenario("flat", ["stop_after_goal_s=0"])

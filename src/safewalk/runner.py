@@ -187,6 +187,7 @@ class Episode:
         pelvis = self.scene.index.pelvis_body
         goal = np.asarray(scenario.goal)
         tolerance = scenario.controller.navigation.goal_tolerance
+        stop_after = scenario.stop_after_goal_s
         bar = None
         if progress:
             from tqdm import tqdm
@@ -205,6 +206,9 @@ class Episode:
             ctrl.step(d)
             mujoco.mj_step2(m, d)
             self._account(tick, push, goal, tolerance, log_every)
+            reached = self.metrics.reached_time
+            if stop_after is not None and reached is not None and d.time >= reached + stop_after:
+                break
             if tick % CHECK_EVERY == 0:
                 if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or (
                         np.max(np.abs(d.qvel)) > DIVERGED_SPEED):

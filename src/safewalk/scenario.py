@@ -313,6 +313,9 @@ class Scenario:
         pushes: External forces on the pelvis; each starts before ``duration_s``.
         perception: Noise on the box states the controller sees.
         controller: Every controller gain, rate and limit.
+        stop_after_goal_s: End the episode this long after the goal is first reached (the
+            status is still decided at the end: the robot must be up); None runs the whole
+            ``duration_s``. Sweeps use it to skip standing at the goal [s].
         source: Where it came from (file path or ``builtin:NAME``); not compared.
     """
 
@@ -325,6 +328,7 @@ class Scenario:
     pushes: tuple[Push, ...] = ()
     perception: Perception = field(default_factory=Perception)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    stop_after_goal_s: float | None = None
     source: str = field(default="<python>", compare=False)
 
     def __post_init__(self) -> None:
@@ -344,6 +348,10 @@ class Scenario:
             _check_finite(key, getattr(self, key), 2)
             _check_extent(key, getattr(self, key))
         _check_finite("start_yaw", (self.start_yaw,))
+        if self.stop_after_goal_s is not None and not (
+                math.isfinite(self.stop_after_goal_s) and self.stop_after_goal_s > 0.0):
+            raise ScenarioError(f"expected a time > 0 s, got {self.stop_after_goal_s!r}",
+                                path=("stop_after_goal_s",))
         self._check_obstacles()
         self._check_priority()
         for i, push in enumerate(self.pushes):
@@ -860,9 +868,13 @@ def _deepcopy(value: Any) -> Any:
 
 
 def _plain(value: Any) -> Any:
-    """Dataclasses → dicts, tuples → lists (JSON/TOML-ready)."""
+    """Dataclasses → dicts, tuples → lists (JSON/TOML-ready); None fields are left out.
+
+    TOML has no null, and the loader reads a missing optional key as None.
+    """
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if getattr(value, f.name) is not None}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     return value
