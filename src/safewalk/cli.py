@@ -11,6 +11,8 @@ Subcommands::
                    [--backend local|ray] [--ray-address ADDRESS] [--seed S] [--resume]
                    [--set KEY=VALUE ...]
     safewalk view SCENARIO [--method M] [--seed N] [--set KEY=VALUE ...]
+    safewalk compare [SCENARIO] [--out DIR] [--seed N] [--workers W] [--video-fps F]
+                     [--video-size WxH] [--set KEY=VALUE ...] [--quiet]
 
 Exit codes: 0 the command completed (for ``run``: the episode ran to an end, whatever its status —
 reached, fell, timeout and diverged are results, not errors); 1 the simulation could not start
@@ -98,14 +100,15 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
-def _add_scenario_arguments(parser: argparse.ArgumentParser, *, optional: bool = False) -> None:
+def _add_scenario_arguments(parser: argparse.ArgumentParser, *, optional: bool = False,
+                            default: str = DEFAULT_BENCH_SCENARIO) -> None:
     parser.add_argument(
         "scenario",
         metavar="SCENARIO",
         nargs="?" if optional else None,
-        default=DEFAULT_BENCH_SCENARIO if optional else None,
+        default=default if optional else None,
         help="built-in scenario name (see 'safewalk scenario list') or path to a .toml file"
-        + (f" (default: {DEFAULT_BENCH_SCENARIO})" if optional else ""),
+        + (f" (default: {default})" if optional else ""),
     )
     parser.add_argument(
         "--set",
@@ -280,6 +283,78 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _video_size(text: str) -> tuple[int, int]:
+    """An argparse type: ``WIDTHxHEIGHT`` in pixels, both even (H.264) and at least 16."""
+    width, sep, height = text.lower().partition("x")
+    if not (sep and width.isdigit() and height.isdigit()):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}")
+    size = (int(width), int(height))
+    if min(size) < 16 or size[0] % 2 or size[1] % 2:
+        raise argparse.ArgumentTypeError(
+            f"expected an even width and height of at least 16 px (H.264), got {text!r}")
+    return size
+
+
+def _frame_rate(text: str) -> float:
+    """An argparse type: a positive, finite number of frames per second."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a positive frame rate, got {text!r}")
+    return value
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    out_dir = Path(args.out) if args.out is not None else Path("results") / (
+        f"{scenario.name}-compare")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    if not _has_display():
+        os.environ.setdefault("MUJOCO_GL", "egl")  # read by MuJoCo at import, also in workers
+    from safewalk.analysis import compare
+
+    width, height = args.video_size
+    video = compare.VideoOptions(fps=args.video_fps, width=width, height=height)
+    result = _call_stack(compare.compare, scenario, out_dir, seed=args.seed,
+                         workers=args.workers, video=video, progress=not args.quiet)
+    print(result.table)
+    print(f"wall time: {result.wall_time_s:.0f} s")
+    print(f"results in {out_dir}: {' '.join(f for f in result.files if '/' not in f)}; each "
+          f"run's files in {out_dir}/<method>/ (comparison.md lists them)")
+    return 0
+
+
+def _add_compare(sub: argparse._SubParsersAction) -> None:
+    from safewalk.analysis.compare import DEFAULT_WORKERS, VideoOptions
+
+    video = VideoOptions()
+    parser = sub.add_parser(
+        "compare", help="run baseline, cbf and cbf-dob on a scenario and compare them with the "
+        "paper: table, Figures 4 and 5, videos",
+        description="Runs every method on the same scenario and seed, in worker processes, and "
+        "writes comparison.md/.json, fig4.png, fig5.png, video_<method>.mp4 and each run's "
+        "files into DIR.")
+    _add_scenario_arguments(parser, optional=True, default="paper")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory (default: results/<scenario>-compare)")
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
+                        help="random seed for perception noise, the same for every method "
+                        "(default: 0)")
+    parser.add_argument("--workers", type=_positive_int, default=DEFAULT_WORKERS,
+                        help=f"worker processes (default: {DEFAULT_WORKERS})")
+    parser.add_argument("--video-fps", type=_frame_rate, default=video.fps, metavar="F",
+                        help="video frames per simulated second, also the playback rate, so "
+                        f"the videos play at normal speed (default: {video.fps:g})")
+    parser.add_argument("--video-size", type=_video_size, default=(video.width, video.height),
+                        metavar="WxH", help="video frame size in pixels (default: "
+                        f"{video.width}x{video.height})")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.set_defaults(handler=_cmd_compare)
+
+
 def _add_estimate(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "estimate", help="probe the boxes and plot the mass estimates (the paper's Fig. 5)")
@@ -450,6 +525,7 @@ def _add_margin(sub: argparse._SubParsersAction) -> None:
 
 _COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_run,
+    _add_compare,
     _add_sweep,
     _add_estimate,
     _add_scenario,

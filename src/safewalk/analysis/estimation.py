@@ -3,14 +3,15 @@
 ``estimate_masses`` runs one episode with probing on, then re-estimates each box's mass from the
 first n samples of its contact window for n in the paper's 1000, 2000 and 3000 (or, when the
 contact gave fewer, a third, two thirds and all of them), with each estimator.
-``plot_fig5`` draws them beside the true masses. Used by ``safewalk estimate``.
+``estimates_from_episode`` does the same from any episode that probed (``safewalk compare`` uses
+its cbf run), and ``plot_fig5`` draws them beside the true masses. Used by ``safewalk estimate``.
 """
 
 from __future__ import annotations
 
 import pathlib
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from safewalk.estimation.mass import subsample_counts
 from safewalk.estimation.online import METHODS
 from safewalk.io import atomic_write_bytes, atomic_write_json
 from safewalk.scenario import Scenario
+
+if TYPE_CHECKING:
+    from safewalk.runner import Episode
 
 PAPER_COUNTS = (1000, 2000, 3000)
 # Zero-phase smoothing of the recorded signals before the fit [Hz] (force and velocity alike).
@@ -46,10 +50,23 @@ def estimate_masses(scenario: Scenario, seed: int = 0) -> dict[str, Any]:
     cfg = scenario.controller
     probing = replace(scenario, controller=replace(cfg, probe=replace(cfg.probe, enabled=True)))
     episode = Episode(probing, seed=seed)
-    summary = episode.run()
+    return estimates_from_episode(episode, episode.run())
+
+
+def estimates_from_episode(episode: Episode, summary: dict[str, Any]) -> dict[str, Any]:
+    """Fig. 5 results from the contact samples of an episode that has run (and probed).
+
+    Args:
+        episode: The finished episode; without an estimator, every box has no samples.
+        summary: Its summary (``Episode.run``'s return value).
+
+    Returns:
+        As :func:`estimate_masses`.
+    """
+    scenario = episode.scenario
     estimator = episode.controller.estimator
     boxes: dict[str, Any] = {}
-    for i, obstacle in enumerate(probing.obstacles):
+    for i, obstacle in enumerate(scenario.obstacles):
         n = estimator.recorder.n_samples(i) if estimator is not None else 0
         entry: dict[str, Any] = {"true_mass_kg": obstacle.mass_kg, "friction": obstacle.friction,
                                  "n_samples": n, "estimates": {}}
@@ -67,7 +84,7 @@ def estimate_masses(scenario: Scenario, seed: int = 0) -> dict[str, Any]:
                                         else s.estimate.mass_kg / obstacle.mass_kg - 1.0)}
                     for s in subs]
         boxes[obstacle.name] = entry
-    return {"scenario": probing.name, "seed": seed, "boxes": boxes,
+    return {"scenario": scenario.name, "seed": episode.seed, "boxes": boxes,
             "priority": summary["priority"], "status": summary["status"],
             "force_estimate": summary["force_estimate"], "summary": summary}
 
