@@ -621,13 +621,14 @@ def builtin_names() -> list[str]:
     )
 
 
-def _looks_like_path(name_or_path: str) -> bool:
+def looks_like_path(name_or_path: str) -> bool:
+    """Whether a SCENARIO argument is a file path (ends in ``.toml`` or has a separator)."""
     return name_or_path.endswith(".toml") or "/" in name_or_path or "\\" in name_or_path
 
 
 def _read_source(name_or_path: str) -> tuple[str, str]:
     """Return (source label, TOML text) for a built-in name or a file path."""
-    if not _looks_like_path(name_or_path):
+    if not looks_like_path(name_or_path):
         names = builtin_names()
         if name_or_path not in names:
             raise ScenarioError(

@@ -88,6 +88,7 @@ from safewalk.scenario import (
     Scenario,
     ScenarioError,
     load_scenario,
+    looks_like_path,
     scenario_from_dict,
     scenario_to_dict,
 )
@@ -370,9 +371,7 @@ def load_sweep_scenario(
     source: str | None = None
     scenario: Scenario | None = None
     path = Path(name_or_path)
-    # The scenario loader's rule for "a path, not a built-in name".
-    if (name_or_path.endswith(".toml") or "/" in name_or_path or "\\" in name_or_path) and (
-            path.is_file()):
+    if looks_like_path(name_or_path) and path.is_file():
         try:
             text = path.read_text(encoding="utf-8")
             raw = tomllib.loads(text)
