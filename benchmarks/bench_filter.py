@@ -34,7 +34,7 @@ def main() -> None:
     # Approaching the overlapping pair, both conditions violated by u_d: every filter solves.
     x_approach = np.array([1.2, 0.05, 0.8, 0.0])
     # Inside the light disk next to the heavy one: primary and secondary conflict, so the
-    # lexicographic filter runs its full sequence (all-hard, slack stage, final).
+    # lexicographic filter's all-hard QP fails and its polygon stages decide.
     x_conflict = np.array([2.0, -0.2, 0.0, 0.0])
     u_d = np.array([3.0, 0.0])
 

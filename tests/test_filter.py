@@ -44,8 +44,11 @@ def box_rows(u_max):
                                            ((0, 1), u_max[1]), ((0, -1), u_max[1]))]
 
 
-def brute_qp(h, f, rows, u_max=None):
-    """Exact min ½uᵀHu + fᵀu s.t. cᵀu ≥ d (and the box) by enumerating active sets in 2-D."""
+def brute_qp(h, f, rows, u_max=None, tol=VIOLATION):
+    """Exact min ½uᵀHu + fᵀu s.t. cᵀu ≥ d (and the box) by enumerating active sets in 2-D.
+
+    A candidate counts as feasible within `tol`; None if none is.
+    """
     cons = list(rows) + (box_rows(u_max) if u_max is not None else [])
     h_inv = np.linalg.inv(h)
     free = -h_inv @ f
@@ -58,7 +61,7 @@ def brute_qp(h, f, rows, u_max=None):
         m = np.array([c1, c2], dtype=float)
         if abs(np.linalg.det(m)) > 1e-9:
             candidates.append(np.linalg.solve(m, [d1, d2]))
-    feasible = [u for u in candidates if all(c @ u >= d - VIOLATION for c, d in cons)]
+    feasible = [u for u in candidates if all(c @ u >= d - tol for c, d in cons)]
     if not feasible:
         return None
     return min(feasible, key=lambda u: 0.5 * u @ h @ u + f @ u)
@@ -89,6 +92,20 @@ row = st.tuples(vec, st.floats(-10.0, 10.0)).filter(lambda r: np.linalg.norm(r[0
 u_des = st.tuples(st.floats(-6.0, 6.0), st.floats(-6.0, 6.0)).map(np.array)
 u_bound = st.floats(0.5, 5.0)
 state = st.tuples(*[st.floats(-2.0, 2.0)] * 4).map(np.array)
+
+
+def grid(low, high, step):
+    """Multiples of a power-of-two step in [low, high]: exact in binary floating point."""
+    return st.integers(round(low / step), round(high / step)).map(lambda k: k * step)
+
+
+# Instances on a dyadic grid (a in 1/16, b in 1/64, u_max in 1/8 steps) for the reference
+# comparisons: degenerate geometry (parallel or opposing rows, a feasible set collapsing to a
+# segment) is then exact instead of at the solvers' tolerance scale, where a row 1e-7 out of
+# reach is "feasible" to DAQP and "infeasible" to the reference, both rightly.
+grid_row = st.tuples(st.tuples(grid(-2, 2, 1 / 16), grid(-2, 2, 1 / 16)).map(np.array),
+                     grid(-10, 10, 1 / 64)).filter(lambda r: np.linalg.norm(r[0]) > 0.2)
+grid_bound = grid(0.5, 5.0, 1 / 8)
 
 
 def as_levels(rows_per_level):
@@ -155,8 +172,8 @@ def test_clips_u_d_to_bounds_when_nothing_active():
 
 
 @settings(max_examples=100, deadline=None)
-@given(levels=st.lists(st.lists(row, min_size=1, max_size=2), min_size=1, max_size=3),
-       u_d=u_des, u_max=u_bound, x=state)
+@given(levels=st.lists(st.lists(grid_row, min_size=1, max_size=2), min_size=1, max_size=3),
+       u_d=u_des, u_max=grid_bound, x=state)
 def test_lexicographic_matches_sequential_lp_reference(levels, u_d, u_max, x):
     """Each level's violation is the least the higher levels (as achieved) allow, the primary
     is never violated, and u is the closest input to u^d given those violations.
@@ -172,23 +189,26 @@ def test_lexicographic_matches_sequential_lp_reference(levels, u_d, u_max, x):
         return
     assert res.status != "fallback"
     assert res.slack[0] <= VIOLATION
-    if len(levels) > 1:
-        assert res.slack[1] == pytest.approx(lp_min_slack(levels[0], levels[1], u_max),
-                                             abs=SLACK_TOL)
     for k in range(1, len(levels)):
-        higher = [(a, b - res.slack[j] - 1e-9) for j in range(k) for a, b in levels[j]]
-        assert res.slack[k] <= lp_min_slack(higher, levels[k], u_max) + SLACK_TOL
+        # The least violation given the higher levels as achieved, bracketed by reading them
+        # with and without DAQP's feasibility tolerance: near-parallel opposing rows make the
+        # exact value jump within that tolerance (a 1e-6 wide strip can reach the bound).
+        tight = [(a, b - res.slack[j]) for j in range(k) for a, b in levels[j]]
+        loose = [(a, b - res.slack[j] - VIOLATION) for j in range(k) for a, b in levels[j]]
+        least = lp_min_slack(tight, levels[k], u_max)
+        assert lp_min_slack(loose, levels[k], u_max) - SLACK_TOL <= res.slack[k]
+        if least is not None:
+            assert res.slack[k] <= least + SLACK_TOL
+        if k == 1:  # the primary as given
+            assert res.slack[1] <= lp_min_slack(levels[0], levels[1], u_max) + SLACK_TOL
         if res.slack[k] > TOL:  # relaxed only if it conflicts with the levels above
-            assert not feasible(higher + list(levels[k]), u_max)
-    # The reference must not accept points the filter may not use: brute_qp's feasibility test
-    # admits a violation of VIOLATION, so the reference rows are tightened by as much (a row
-    # like 1e-6 u_x + u_y ≥ 2e-6 would otherwise let it keep u = 0).
-    relaxed = [(a, b - s + VIOLATION) for lvl, s in zip(levels, res.slack, strict=True)
-               for a, b in lvl]
-    u_ref = brute_qp(np.eye(2), -u_d, relaxed, u_max)
-    if u_ref is None:  # tightening by VIOLATION removed a zero-slack point: use the exact rows
-        u_ref = brute_qp(np.eye(2), -u_d, [(a, b - s) for lvl, s in zip(
-            levels, res.slack, strict=True) for a, b in lvl], u_max)
+            assert not feasible(loose + list(levels[k]), u_max)
+    # u is feasible for the rows relaxed by its own violations, so the closest feasible point of
+    # that set, found with round-off tolerance only (a looser test would let the reference gain
+    # from violations the filter may not use), can be no farther from u^d than u should be.
+    relaxed = [(a, b - s) for lvl, s in zip(levels, res.slack, strict=True) for a, b in lvl]
+    u_ref = brute_qp(np.eye(2), -u_d, relaxed, u_max, tol=1e-10)
+    assert u_ref is not None
     assert np.sum((res.u - u_d) ** 2) <= np.sum((u_ref - u_d) ** 2) + SLACK_TOL
 
 
@@ -201,8 +221,7 @@ def test_lexicographic_strict_order_of_three_levels():
     np.testing.assert_allclose(res.u, (0.5, 1.0), atol=1e-7)
     np.testing.assert_allclose(res.slack, (0.0, 1.0, 3.0), atol=1e-6)
     assert res.status == "relaxed" and res.active == (True, True, True)
-    assert len(res.exit_flags) == 4 and res.exit_flags[0] < 1 and all(
-        f == 1 for f in res.exit_flags[1:])
+    assert res.exit_flags[0] < 1 and len(res.exit_flags) == 1  # single rows: polygon stages
     swapped = filt(np.zeros(4), (1.0, 0.0), [primary, down, up])
     np.testing.assert_allclose(swapped.u, (0.5, -1.0), atol=1e-7)
     np.testing.assert_allclose(swapped.slack, (0.0, 1.0, 3.0), atol=1e-6)
