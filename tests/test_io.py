@@ -1,12 +1,22 @@
 import json
 import math
 import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from safewalk.io import atomic_write_json, atomic_write_npz, atomic_write_text, to_json_ready
+from safewalk.io import (
+    atomic_write_json,
+    atomic_write_npz,
+    atomic_write_text,
+    remove_partial_files,
+    to_json_ready,
+)
 
 
 def listing(directory: Path) -> list[str]:
@@ -87,3 +97,37 @@ def test_npz_round_trip_exact_name(tmp_path):
 def test_missing_directory_is_an_error(tmp_path):
     with pytest.raises(FileNotFoundError):
         atomic_write_text(tmp_path / "no" / "a.txt", "x")
+
+
+# A child that writes half of argv[1] atomically, touches argv[2] and hangs mid-write.
+HANG_MID_WRITE = """
+import pathlib, sys, time
+
+import safewalk.io as io
+
+def write(handle):
+    handle.write(b"new" * 1000)
+    handle.flush()
+    pathlib.Path(sys.argv[2]).touch()
+    time.sleep(120)
+
+io._atomic_write(sys.argv[1], write)
+"""
+
+
+def test_kill_mid_write_keeps_the_old_file_and_the_leftover_is_cleaned(tmp_path):
+    dest, ready = tmp_path / "summary.json", tmp_path.parent / f"{tmp_path.name}.ready"
+    atomic_write_text(dest, "old")
+    process = subprocess.Popen([sys.executable, "-c", HANG_MID_WRITE, str(dest), str(ready)])
+    deadline = time.monotonic() + 60
+    while not ready.exists():
+        assert process.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert dest.read_text() == "old"  # never touched by the killed writer
+    leftovers = [p for p in tmp_path.iterdir() if p != dest]
+    assert len(leftovers) == 1 and leftovers[0].name.startswith(".summary.json.")
+    assert remove_partial_files(tmp_path) == leftovers
+    assert sorted(tmp_path.iterdir()) == [dest]
+    assert remove_partial_files(tmp_path / "missing") == []

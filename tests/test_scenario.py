@@ -327,14 +327,15 @@ def test_controller_unknown_table_hint(tmp_path):
 
 @pytest.mark.parametrize(
     ("line", "key", "expect"),
-    [("hlip.t_ssp = -0.3", "controller.hlip.t_ssp", "> 0"),
+    [("hlip.t_ssp = -0.3", "controller.hlip.t_ssp", "a value in (0, 2] s, got -0.3"),
+     ("hlip.z0 = 1e300", "controller.hlip.z0", "a value in (0, 2] m"),
      ('hlip.t_ssp = "fast"', "controller.hlip.t_ssp", "number"),
      ("hlip.t_ssp = true", "controller.hlip.t_ssp", "number"),
      ("hlip.t_ssp = nan", "controller.hlip.t_ssp", "finite"),
      ("hlip.lqr_q = [1.0]", "controller.hlip.lqr_q", "2 numbers"),
      ("gains.swing_kp = [1.0, 2.0]", "controller.gains.swing_kp", "5 values"),
      ("gains.swing_kp = [1.0, 2.0, 3.0, 4.0, -5.0]", "controller.gains.swing_kp",
-      "non-negative"),
+      "each entry a value in [0, 100000] N·m/rad"),
      ("rates.planner_hz = 700.0", "controller.rates.planner_hz", "divide"),
      ("hlip = 3", "controller.hlip", "table")],
 )

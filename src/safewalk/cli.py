@@ -17,8 +17,13 @@ Subcommands::
 Exit codes: 0 the command completed (for ``run``: the episode ran to an end, whatever its status —
 reached, fell, timeout and diverged are results, not errors); 1 the simulation could not start
 (model not found, simulator unavailable); 2 a usage or input error (bad argument, invalid
-scenario). Every error is one line ``safewalk: error: ...`` on stderr, never a traceback; bugs
-inside the simulation stack are not caught here, so they keep their traceback.
+scenario), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Every error is one line
+``safewalk: error: ...`` on stderr, never a traceback; bugs inside the simulation stack are not
+caught here, so they keep their traceback. Warnings of the stack (why a run fell or diverged,
+what degraded it) are lines ``safewalk: warning: ...`` on stderr.
+
+An interrupt or SIGTERM unwinds normally, so no output file is left half-written (each is
+written to a temporary name and renamed) and temporary files are removed.
 
 The simulation modules are imported lazily inside the commands, so ``scenario`` works without
 MuJoCo. Later subcommands (``compare``, ``sweep``, ``estimate``, ``view``) register themselves in
@@ -28,9 +33,12 @@ MuJoCo. Later subcommands (``compare``, ``sweep``, ``estimate``, ``view``) regis
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
 import math
 import os
+import signal
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -178,6 +186,8 @@ def _fmt(value: object, fmt: str, unit: str = "") -> str:
 
 def _print_summary(summary: Mapping[str, Any], out_dir: Path | None) -> None:
     print(f"status: {summary.get('status', 'n/a')}")
+    if summary.get("status_detail"):
+        print(f"  {summary['status_detail']}")
     print(f"goal error: {_fmt(summary.get('goal_error_m'), '.3f', ' m')}")
     print(f"time to goal: {_fmt(summary.get('time_to_goal_s'), '.2f', ' s')}")
     saturation = summary.get("saturation_fraction")
@@ -559,6 +569,61 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived (raised from the signal handler, so the stack unwinds)."""
+
+
+class _LevelFormatter(logging.Formatter):
+    """``safewalk: warning: message``, the style of the error lines."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"safewalk: {record.levelname.lower()}: {_one_line(record.getMessage())}"
+
+
+class _StderrHandler(logging.StreamHandler):
+    """A stream handler on whatever ``sys.stderr`` is when a record comes.
+
+    ``sys.stderr`` may be replaced between in-process calls of ``main`` (a test's capture).
+    """
+
+    @property  # type: ignore[override]
+    def stream(self) -> Any:
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value: Any) -> None:
+        """Ignored: the stream is always the current ``sys.stderr``."""
+
+
+def _configure_logging() -> None:
+    """Send the package's warnings to stderr once (main may be called many times in-process)."""
+    logger = logging.getLogger("safewalk")
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(_LevelFormatter())
+        logger.addHandler(handler)
+    if logger.level == logging.NOTSET:
+        logger.setLevel(logging.WARNING)
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds() -> Any:
+    """Turn SIGTERM into an exception while the command runs (main thread only)."""
+
+    def handler(signum: int, frame: object) -> NoReturn:
+        raise _Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``safewalk`` command.
 
@@ -567,11 +632,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         Exit code: 0 done, 1 the simulation could not start, 2 usage or input error,
-        130 interrupted.
+        130 interrupted, 143 terminated.
     """
+    _configure_logging()
     try:
-        args = build_parser().parse_args(argv)
-        return int(args.handler(args))
+        with _sigterm_unwinds():
+            args = build_parser().parse_args(argv)
+            return int(args.handler(args))
     except SystemExit as exit_:  # --help and --version
         return exit_.code if isinstance(exit_.code, int) else 0
     except (_UsageError, ScenarioError) as err:
@@ -580,6 +647,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"cannot start the simulation: {err}", 1)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
+    except _Terminated:
+        return _fail("terminated", 143)
 
 
 if __name__ == "__main__":

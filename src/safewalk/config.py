@@ -8,15 +8,101 @@ validates a user's table against these dataclasses generically (unknown keys, ty
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
 
-def _check_positive(owner: str, **values: float) -> None:
-    for key, value in values.items():
-        if not value > 0.0:
-            raise ValueError(f"controller.{owner}.{key} must be > 0, got {value!r}")
+@dataclass(frozen=True)
+class Range:
+    """The accepted interval of one parameter: [low, high], or (low, high] if ``open_low``.
+
+    The bounds are generous physical plausibility limits (a COM height of 1e300 m is a typo,
+    not an experiment), not tuning advice.
+    """
+
+    low: float
+    high: float
+    unit: str = ""
+    open_low: bool = False
+
+    def contains(self, value: float) -> bool:
+        """Whether ``value`` lies in the interval (NaN never does)."""
+        above = value > self.low if self.open_low else value >= self.low
+        return bool(above and value <= self.high)
+
+    def __str__(self) -> str:
+        bracket = "(" if self.open_low else "["
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{bracket}{self.low:g}, {self.high:g}]{unit}"
+
+
+def positive(high: float, unit: str = "") -> Range:
+    """The range (0, high]."""
+    return Range(0.0, high, unit, open_low=True)
+
+
+def _check_ranges(owner: str, config: object, ranges: dict[str, Range]) -> None:
+    """Check each named field of ``config`` (a number or a tuple of numbers) against its range.
+
+    Raises:
+        ValueError: Naming ``controller.<owner>.<key>``, the range and the value.
+    """
+    for key, bounds in ranges.items():
+        value = getattr(config, key)
+        values = value if isinstance(value, tuple) else (value,)
+        if not all(bounds.contains(v) for v in values):
+            entries = "each entry " if isinstance(value, tuple) else ""
+            raise ValueError(f"controller.{owner}.{key} must have {entries}a value in {bounds}, "
+                             f"got {value!r}")
+
+
+# The accepted range of every numeric parameter, per table (checked in ``__post_init__``).
+_HLIP_RANGES = {
+    "z0": positive(2.0, "m"), "t_ssp": positive(2.0, "s"), "t_dsp": Range(0.0, 2.0, "s"),
+    "step_width": positive(1.0, "m"), "lqr_q": Range(0.0, 1e6), "lqr_r": positive(1e6),
+    "step_x_max": positive(1.5, "m"), "step_y_max": positive(1.5, "m"),
+    "speed_gain_rate": Range(0.0, 1.0), "lateral_speed_gain_rate": Range(0.0, 1.0),
+    "speed_gain_max": Range(0.0, 2.0), "speed_gain_min_command": Range(0.0, 5.0, "m/s"),
+}
+_SWING_RANGES = {
+    "apex_height": positive(1.0, "m"), "strike_depth": Range(0.0, 0.2, "m"),
+    "late_touchdown_phase": Range(1.0, 3.0),
+}
+_GAINS_RANGES = {
+    key: Range(0.0, 1e5, unit) for key, unit in (
+        ("stance_kp", "N·m/rad"), ("stance_kd", "N·m·s/rad"), ("swing_kp", "N·m/rad"),
+        ("swing_kd", "N·m·s/rad"), ("double_kp", "N·m/rad"), ("double_kd", "N·m·s/rad"))
+}
+_TASK_RANGES = {
+    "com_height_damping_time": Range(0.0, 1.0, "s"), "pelvis_damping_time": Range(0.0, 1.0, "s"),
+}
+_NAVIGATION_RANGES = {
+    "kp": positive(20.0, "1/s"), "speed_max": positive(3.0, "m/s"),
+    "lateral_speed_max": positive(3.0, "m/s"), "backward_speed_max": positive(3.0, "m/s"),
+    # The reference may run far ahead of the robot (the walk scenarios use 100 m/s, so that
+    # speed_max alone sets the pace).
+    "ref_speed": positive(1e3, "m/s"), "yaw_rate_max": positive(10.0, "rad/s"),
+    "accel_max": positive(20.0, "m/s²"), "goal_tolerance": positive(10.0, "m"),
+}
+_RATES_RANGES = {"pd_hz": positive(1e5, "Hz"), "planner_hz": positive(1e5, "Hz")}
+_PROBE_RANGES = {
+    "standoff": positive(1.0, "m"), "kick_depth": positive(0.5, "m"),
+    "max_reach": positive(1.0, "m"), "kick_apex_height": positive(0.5, "m"),
+    "position_tolerance": positive(1.0, "m"), "dwell_steps": Range(0, 1000, "steps"),
+    "settle_steps": Range(0, 1000, "steps"), "foot_offset": Range(0.0, 0.5, "m"),
+    "transit_backoff": Range(0.0, 2.0, "m"), "transit_lateral_tolerance": positive(1.0, "m"),
+    "retreat": Range(0.0, 2.0, "m"), "max_pokes": Range(1, 100), "repoke_reach_gain":
+    Range(0.0, 10.0),
+}
+_ESTIMATION_RANGES = {"gamma": Range(0.0, 1.0), "force_scale": positive(100.0)}
+_SAFETY_RANGES = {
+    "rate_hz": positive(1e4, "Hz"), "k1": positive(1e3, "1/s"), "k2": positive(1e3, "1/s"),
+    "weight": Range(0.0, 1e6, "1/m²"), "accel_max": positive(100.0, "m/s²"),
+    "velocity_gain": positive(1e3, "1/s"), "tracking_gain": positive(1e3, "1/s"),
+    "max_lead": positive(10.0, "m"), "extent": Range(0.0, 2.0, "m"),
+    "tracking_margin": Range(0.0, 1.0, "m"), "k_brake": positive(1e3, "1/s"),
+}
+_DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10)}
 
 
 @dataclass(frozen=True)
@@ -55,10 +141,7 @@ class HlipConfig:
     speed_gain_min_command: float = 0.1
 
     def __post_init__(self) -> None:
-        _check_positive("hlip", z0=self.z0, t_ssp=self.t_ssp, step_width=self.step_width,
-                        lqr_r=self.lqr_r, step_x_max=self.step_x_max)
-        if self.t_dsp < 0.0:
-            raise ValueError(f"controller.hlip.t_dsp must be >= 0, got {self.t_dsp!r}")
+        _check_ranges("hlip", self, _HLIP_RANGES)
         if not 0.0 <= self.step_y_min < self.step_y_max:
             raise ValueError("controller.hlip.step_y_min must satisfy 0 <= step_y_min < step_y_max")
 
@@ -85,8 +168,7 @@ class SwingConfig:
         if not 0.0 < self.early_touchdown_phase < 1.0 <= self.late_touchdown_phase:
             raise ValueError("controller.swing needs 0 < early_touchdown_phase < 1 <= "
                              "late_touchdown_phase")
-        if self.apex_height <= 0.0 or self.strike_depth < 0.0:
-            raise ValueError("controller.swing.apex_height must be > 0 and strike_depth >= 0")
+        _check_ranges("swing", self, _SWING_RANGES)
 
 
 @dataclass(frozen=True)
@@ -104,10 +186,10 @@ class GainsConfig:
     double_kd: tuple[float, ...] = (10.0, 8.0, 10.0, 10.0, 5.0)
 
     def __post_init__(self) -> None:
-        for key in ("stance_kp", "stance_kd", "swing_kp", "swing_kd", "double_kp", "double_kd"):
-            values = getattr(self, key)
-            if len(values) != 5 or any(v < 0.0 for v in values):
-                raise ValueError(f"controller.gains.{key} must be 5 non-negative numbers")
+        for key in _GAINS_RANGES:
+            if len(getattr(self, key)) != 5:
+                raise ValueError(f"controller.gains.{key} must be 5 numbers, one per joint")
+        _check_ranges("gains", self, _GAINS_RANGES)
 
 
 @dataclass(frozen=True)
@@ -127,8 +209,7 @@ class TaskConfig:
     pelvis_damping_time: float = 0.03
 
     def __post_init__(self) -> None:
-        if self.com_height_damping_time < 0 or self.pelvis_damping_time < 0:
-            raise ValueError("controller.task damping times must be >= 0")
+        _check_ranges("task", self, _TASK_RANGES)
 
 
 @dataclass(frozen=True)
@@ -159,11 +240,7 @@ class NavigationConfig:
     goal_tolerance: float = 0.10
 
     def __post_init__(self) -> None:
-        _check_positive("navigation", kp=self.kp, speed_max=self.speed_max,
-                        lateral_speed_max=self.lateral_speed_max,
-                        backward_speed_max=self.backward_speed_max, ref_speed=self.ref_speed,
-                        yaw_rate_max=self.yaw_rate_max, accel_max=self.accel_max,
-                        goal_tolerance=self.goal_tolerance)
+        _check_ranges("navigation", self, _NAVIGATION_RANGES)
 
 
 @dataclass(frozen=True)
@@ -179,7 +256,7 @@ class RatesConfig:
     planner_hz: float = 1000.0
 
     def __post_init__(self) -> None:
-        _check_positive("rates", pd_hz=self.pd_hz, planner_hz=self.planner_hz)
+        _check_ranges("rates", self, _RATES_RANGES)
         ratio = self.pd_hz / self.planner_hz
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ValueError("controller.rates.planner_hz must divide controller.rates.pd_hz")
@@ -239,15 +316,7 @@ class ProbeConfig:
     repoke_reach_gain: float = 0.33
 
     def __post_init__(self) -> None:
-        _check_positive("probe", standoff=self.standoff, kick_depth=self.kick_depth,
-                        kick_apex_height=self.kick_apex_height,
-                        position_tolerance=self.position_tolerance)
-        if self.max_pokes < 1 or self.repoke_reach_gain < 0:
-            raise ValueError("controller.probe.max_pokes must be >= 1 and repoke_reach_gain >= 0")
-        if self.retreat < 0:
-            raise ValueError(f"controller.probe.retreat must be >= 0 [m], got {self.retreat!r}")
-        if self.dwell_steps < 0 or self.settle_steps < 0:
-            raise ValueError("controller.probe.dwell_steps and settle_steps must be >= 0")
+        _check_ranges("probe", self, _PROBE_RANGES)
 
 
 @dataclass(frozen=True)
@@ -267,9 +336,7 @@ class EstimationConfig:
     force_scale: float = 1.263
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError("controller.estimation.gamma must be in [0, 1]")
-        _check_positive("estimation", force_scale=self.force_scale)
+        _check_ranges("estimation", self, _ESTIMATION_RANGES)
 
 
 @dataclass(frozen=True)
@@ -321,16 +388,7 @@ class SafetyConfig:
         if self.filter not in SAFETY_FILTERS:
             raise ValueError(f"controller.safety.filter must be one of "
                              f"{', '.join(repr(f) for f in SAFETY_FILTERS)}, got {self.filter!r}")
-        _check_positive("safety", rate_hz=self.rate_hz, k1=self.k1, k2=self.k2,
-                        accel_max=self.accel_max, velocity_gain=self.velocity_gain,
-                        tracking_gain=self.tracking_gain, max_lead=self.max_lead,
-                        k_brake=self.k_brake)
-        if not self.weight >= 0.0:
-            raise ValueError(f"controller.safety.weight (W) must be >= 0, got {self.weight!r}")
-        for key in ("extent", "tracking_margin"):
-            if not getattr(self, key) >= 0.0:
-                raise ValueError(f"controller.safety.{key} must be >= 0 [m], "
-                                 f"got {getattr(self, key)!r}")
+        _check_ranges("safety", self, _SAFETY_RANGES)
 
 
 SAFETY_FILTERS = ("paper", "lexicographic", "hard")
@@ -385,11 +443,9 @@ class DobConfig:
             raise ValueError(f"controller.dob.step_input must be one of "
                              f"{', '.join(repr(i) for i in DOB_STEP_INPUTS)}, "
                              f"got {self.step_input!r}")
-        if isinstance(self.order, bool) or not isinstance(self.order, int) or self.order < 1:
-            raise ValueError(f"controller.dob.order must be an integer >= 1, got {self.order!r}")
-        if not (math.isfinite(self.cutoff_hz) and self.cutoff_hz > 0.0):
-            raise ValueError(f"controller.dob.cutoff_hz must be finite and > 0 [Hz], "
-                             f"got {self.cutoff_hz!r}")
+        if isinstance(self.order, bool) or not isinstance(self.order, int):
+            raise ValueError(f"controller.dob.order must be an integer, got {self.order!r}")
+        _check_ranges("dob", self, _DOB_RANGES)
 
 
 @dataclass(frozen=True)

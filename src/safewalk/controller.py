@@ -62,6 +62,36 @@ from safewalk.world.scene import Scene
 
 LEFT, RIGHT = 0, 1
 
+FAULT_LAYERS = ("physics", "perception", "navigation", "safety", "gait", "wbc")
+"""Where a `ControlFault` can be detected, in the order data flows through a planner tick."""
+
+
+class ControlFault(RuntimeError):
+    """A layer produced, or was handed, a non-finite value: the episode cannot go on.
+
+    Checked at the layer boundaries on every planner tick (a few µs in all), so a NaN is named
+    where it first appears instead of surfacing as a NaN torque, a solver error or a silently
+    reset simulation further down.
+
+    Attributes:
+        layer: One of `FAULT_LAYERS`: ``physics`` (the simulated robot state), ``perception``
+            (the perceived boxes), ``navigation`` (the desired velocity), ``safety`` (the CBF
+            planner's command), ``gait`` (the H-LIP step, DOB correction included), ``wbc``
+            (the IK targets and the feed-forward torque).
+        message: What was non-finite.
+    """
+
+    def __init__(self, layer: str, message: str) -> None:
+        super().__init__(f"{layer}: {message}")
+        self.layer = layer
+        self.message = message
+
+
+def _require_finite(layer: str, what: str, value: np.ndarray | Sequence[float]) -> None:
+    """Raise `ControlFault` for ``layer`` unless every entry of ``value`` is finite."""
+    if not np.isfinite(value).all():
+        raise ControlFault(layer, f"non-finite {what}: {np.asarray(value).tolist()}")
+
 
 @dataclass(frozen=True)
 class BoxView:
@@ -309,6 +339,8 @@ class WalkingController:
         return bool(data.sensordata[self.scene.touch_sensors[leg]] > TOUCH_THRESHOLD)
 
     def _plan(self, data: mujoco.MjData) -> None:
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            raise ControlFault("physics", f"non-finite robot state at t = {data.time:.4f} s")
         kin = self.kin
         kin.update(data)
         com_vel = kin.com_jac @ data.qvel
@@ -408,7 +440,7 @@ class WalkingController:
             if self.safety is not None:
                 return self._safe_velocity(data, pelvis)
             return self.navigator.desired_velocity(data.time, pelvis, self.heading)
-        boxes = self.box_observer(data)
+        boxes = self._perceive(data)
         stepped = self.gait.step_count != self._probe_steps_seen
         self._probe_steps_seen = self.gait.step_count
         target = self.probe.update(pelvis, boxes.positions, boxes.half_depths, stepped)
@@ -435,13 +467,21 @@ class WalkingController:
             self._safety_ticks = 0
             safety.reset(pelvis, self._to_world(self.desired_velocity))
         if self._safety_ticks % self._safety_every == 0:
-            boxes = self.box_observer(data)
+            boxes = self._perceive(data)
             order = self.estimator.order if self.estimator is not None else range(
                 len(boxes.positions))
             self.safety_step = safety.step(self.navigator.reference(data.time), pelvis,
                                            boxes.positions, boxes.velocities, order)
+            _require_finite("safety", "planner command [m/s]", self.safety_step.command)
         self._safety_ticks += 1
         return self.navigator.limit(data.time, self.safety_step.command, self.heading)
+
+    def _perceive(self, data: mujoco.MjData) -> BoxView:
+        """The perceived boxes, checked finite (a NaN pose would poison every layer after)."""
+        boxes = self.box_observer(data)
+        _require_finite("perception", "box positions [m]", boxes.positions)
+        _require_finite("perception", "box velocities [m/s]", boxes.velocities)
+        return boxes
 
     def _start_swing(self, data: mujoco.MjData, com_xy: np.ndarray) -> None:
         swing = 1 - self.gait.stance
@@ -540,9 +580,11 @@ class WalkingController:
         pivot_x, pivot_y = kin.ankle_pos[stance, 0], kin.ankle_pos[stance, 1]
         x_pre = self._preimpact_state(com_vel)
         self.desired_velocity = self._navigate(data, com_vel)
+        _require_finite("navigation", "desired velocity [m/s]", self.desired_velocity)
         vel_x = float(self.desired_velocity[0] * (1.0 + gait.speed_gain[0]))
         vel_y = float(self.desired_velocity[1] * (1.0 + gait.speed_gain[1]))
         step_x, step_y = self._step_lengths(x_pre, vel_x, vel_y, swing)
+        _require_finite("gait", "step lengths [m]", (step_x, step_y))
         # Landing point of the ankle, tracked at the foot centre.
         off_x = step_x + kin.ankle_to_centre[swing, 0]
         off_y = step_y + kin.ankle_to_centre[swing, 1]
@@ -675,6 +717,9 @@ class WalkingController:
         dq, qdot, rank, _, tau_ff = wbc_solve_nb(
             constraints, task_jac, error, velocity, IK_RCOND, ff_rows, ff_extends_ik,
             self._motor_dofs, data.qfrc_bias, passive, ff_rcond)
+        _require_finite("wbc", "IK step [rad]", dq)
+        _require_finite("wbc", "IK joint velocity [rad/s]", qdot)
+        _require_finite("wbc", "feed-forward torque [N·m]", tau_ff)
         motors = self.index.motor_dofs
         self.q_des = data.qpos[self.index.motor_qpos] + dq[motors]
         self.qdot_des = qdot[motors]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -24,7 +25,10 @@ from typing import IO, Any
 import numpy as np
 
 __all__ = ["atomic_write_bytes", "atomic_write_json", "atomic_write_npz", "atomic_write_text",
-           "to_json_ready"]
+           "remove_partial_files", "to_json_ready"]
+
+# Temporary names of `_atomic_write` (mkstemp's): ".<destination name>.<8 random characters>.tmp".
+_TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -69,6 +73,30 @@ def _atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], Non
         raise
     _fsync_dir(dest.parent)
     return dest
+
+
+def remove_partial_files(directory: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary files a killed writer left in ``directory``.
+
+    A process killed outright (SIGKILL, power loss) cannot remove its temporary file; the
+    destination itself was never touched. Call this before writing into a directory again
+    (one writer per directory at a time).
+
+    Args:
+        directory: Where results are written; a missing directory holds nothing.
+
+    Returns:
+        The files removed.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    removed = []
+    for candidate in directory.iterdir():
+        if _TEMPORARY.match(candidate.name) and candidate.is_file():
+            candidate.unlink(missing_ok=True)
+            removed.append(candidate)
+    return removed
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:

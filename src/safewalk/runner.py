@@ -3,14 +3,24 @@
 ``run_episode`` is what ``safewalk run`` calls. Each simulation step is
 ``mj_step1`` → pushes and controller → ``mj_step2``. The run ends at the scenario's duration or
 earlier with a status: ``fell`` (pelvis below ``FALL_HEIGHT`` or a robot geom other than a foot
-touching the floor), ``diverged`` (non-finite or exploding state). ``reached`` means the pelvis
-came within the goal tolerance and the robot was still up at the end; otherwise ``timeout``.
+touching the floor), ``diverged`` (the simulation blew up: a non-finite or exploding state, or
+MuJoCo flagged a bad state and reset it; or a controller layer produced a non-finite value, a
+`ControlFault`). ``reached`` means the pelvis came within the goal tolerance and the robot was
+still up at the end; otherwise ``timeout``.
+
+Faults never escape as exceptions: the summary names them (``status_detail`` always says why
+the run ended; ``fault`` gives the layer, time and message of a divergence) and each is logged
+once as a WARNING on the ``safewalk.runner`` logger. Problems the run survives degrade it and
+are listed in ``warnings`` (also logged): safety-filter brake fallbacks, force samples dropped
+as non-finite, a probed box with no contact samples (its mass stays unknown).
+
 MuJoCo's contact forces are read here for metrics only; the controller never sees them.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import pathlib
 import platform
@@ -25,9 +35,9 @@ import numpy as np
 import safewalk
 from safewalk.analysis.clearance import capsule_geoms, disk_clearance
 from safewalk.analysis.contact import box_geoms, robot_box_forces
-from safewalk.controller import BoxView, WalkingController
+from safewalk.controller import BoxView, ControlFault, WalkingController
 from safewalk.estimation.probe import ProbePlanner
-from safewalk.io import atomic_write_json, atomic_write_npz
+from safewalk.io import atomic_write_json, atomic_write_npz, remove_partial_files
 from safewalk.robot.kinematics import quat_yaw
 from safewalk.safety.cbf import footprint_radius, margin_for_extent
 from safewalk.safety.planner import SafetyPlanner
@@ -46,6 +56,16 @@ LOG_RATE_HZ = 100.0
 FILTER_STATUS_CODES = {"ok": 0, "relaxed": 1, "fallback": 2}
 # Falls and divergence are checked every CHECK_EVERY simulation steps (5 ms at 2 kHz).
 CHECK_EVERY = 10
+# MuJoCo's warnings that mean the simulation became invalid. On a bad acceleration MuJoCo
+# resets the state to the model's default pose and goes on, so a finite state alone is no proof.
+_BAD_STATE_WARNINGS = {
+    mujoco.mjtWarning.mjWARN_BADQPOS: "bad qpos",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "bad qvel",
+    mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (MuJoCo reset the state)",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl",
+}
+
+_LOG = logging.getLogger(__name__)
 
 
 @dataclass
@@ -64,6 +84,7 @@ class EpisodeMetrics:
     min_clearance: dict[str, float] = field(default_factory=dict)
     min_clearance_probing: dict[str, float] = field(default_factory=dict)
     filter_status: dict[str, int] = field(default_factory=dict)
+    first_fallback_s: float | None = None
     max_slack: float = 0.0
     max_dob_correction: np.ndarray = field(default_factory=lambda: np.zeros(2))
     max_dob_estimate: np.ndarray = field(default_factory=lambda: np.zeros(2))
@@ -168,15 +189,17 @@ class Episode:
                 force += push.force_n
         return force
 
-    def _fell(self) -> bool:
+    def _fall_reason(self) -> str:
+        """Why the robot counts as fallen, or "" if it does not."""
         if self.data.qpos[2] < FALL_HEIGHT:
-            return True
+            return f"pelvis height {self.data.qpos[2]:.3f} m below {FALL_HEIGHT} m"
         for i in range(self.data.ncon):
             c = self.data.contact[i]
             other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
             if other in self._robot_geoms and other not in self._foot_geoms:
-                return True
-        return False
+                name = self.model.geom(other).name or f"geom {other}"
+                return f"robot geom '{name}' touched the floor"
+        return ""
 
     def run(self, progress: bool = False) -> dict[str, Any]:
         """Simulate to the end or to a terminal event; return the summary dict."""
@@ -195,41 +218,113 @@ class Episode:
             bar = tqdm(total=round(scenario.duration_s, 2), unit="sim s", leave=False,
                        disable=None,
                        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
-        status = "timeout"
+        status, reason, fault = "timeout", "", None
+        checked = float(d.time)  # time of the last check that found the state valid [s]
         wall_start = time.perf_counter()
+        # MuJoCo's own warnings go to the log, not to stdout and MUJOCO_LOG.TXT in the cwd.
+        previous_handler = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda text: _LOG.warning("MuJoCo: %s", text.strip()))
         mujoco.mj_step1(m, d)
         ctrl.reset(d)
         on_step = self.on_step
-        for tick in range(n_ticks):
-            push = self._push_force(d.time)
-            d.xfrc_applied[pelvis, :3] = push
-            ctrl.step(d)
-            mujoco.mj_step2(m, d)
-            self._account(tick, push, goal, tolerance, log_every)
-            reached = self.metrics.reached_time
-            if stop_after is not None and reached is not None and d.time >= reached + stop_after:
-                break
-            if tick % CHECK_EVERY == 0:
-                if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or (
-                        np.max(np.abs(d.qvel)) > DIVERGED_SPEED):
-                    status = "diverged"
+        try:
+            for tick in range(n_ticks):
+                push = self._push_force(d.time)
+                d.xfrc_applied[pelvis, :3] = push
+                ctrl.step(d)
+                mujoco.mj_step2(m, d)
+                self._account(tick, push, goal, tolerance, log_every)
+                reached = self.metrics.reached_time
+                if stop_after is not None and reached is not None and (
+                        d.time >= reached + stop_after):
                     break
-                if self._fell():
-                    status = "fell"
-                    break
-            mujoco.mj_step1(m, d)
-            if on_step is not None:
-                # After mj_step1, so xpos/xmat match the new qpos (what a renderer draws).
-                on_step(d)
-            if bar is not None and tick % 2000 == 0:
-                bar.n = round(d.time, 2)
-                bar.refresh()
+                if tick % CHECK_EVERY == 0:
+                    reason = self._divergence()
+                    if reason:
+                        status = "diverged"
+                        # After a MuJoCo reset d.time restarted: report the last good check.
+                        fault = {"layer": "physics", "time_s": max(float(d.time), checked),
+                                 "message": reason}
+                        break
+                    reason = self._fall_reason()
+                    if reason:
+                        status = "fell"
+                        break
+                    checked = float(d.time)
+                mujoco.mj_step1(m, d)
+                if on_step is not None:
+                    # After mj_step1, so xpos/xmat match the new qpos (what a renderer draws).
+                    on_step(d)
+                if bar is not None and tick % 2000 == 0:
+                    bar.n = round(d.time, 2)
+                    bar.refresh()
+        except ControlFault as err:
+            status = "diverged"
+            fault = {"layer": err.layer, "time_s": float(d.time), "message": err.message}
+        finally:
+            mujoco.set_mju_user_warning(previous_handler)
+            if bar is not None:
+                bar.close()
         wall = time.perf_counter() - wall_start
-        if bar is not None:
-            bar.close()
         if status == "timeout" and self.metrics.reached_time is not None:
             status = "reached"
-        return self._summary(status, wall)
+        summary = self._summary(status, wall)
+        summary["status_detail"] = self._status_detail(status, reason, fault, summary)
+        summary["fault"] = fault
+        summary["warnings"] = self._warnings()
+        if status in ("fell", "diverged"):
+            _LOG.warning("%s", summary["status_detail"])
+        for warning in summary["warnings"]:
+            _LOG.warning("%s", warning)
+        return summary
+
+    def _divergence(self) -> str:
+        """Why the simulation state is invalid, or "" if it is not."""
+        d = self.data
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            return "non-finite simulation state"
+        speed = float(np.max(np.abs(d.qvel)))
+        if speed > DIVERGED_SPEED:
+            return f"generalised velocity {speed:.3g} beyond {DIVERGED_SPEED:g}"
+        for warning, what in _BAD_STATE_WARNINGS.items():
+            if d.warning[warning].number > 0:
+                return f"MuJoCo warning: {what}"
+        return ""
+
+    def _status_detail(self, status: str, reason: str, fault: dict[str, Any] | None,
+                       summary: dict[str, Any]) -> str:
+        """One line saying why the run ended."""
+        t = float(self.data.time)
+        if status == "diverged" and fault is not None:
+            return f"diverged at {fault['time_s']:.3f} s in {fault['layer']}: {fault['message']}"
+        if status == "fell":
+            return f"fell at {t:.3f} s: {reason}"
+        if status == "reached":
+            return (f"reached the goal at {summary['time_to_goal_s']:.2f} s; final error "
+                    f"{summary['goal_error_m']:.3f} m at {t:.2f} s")
+        return (f"ran {t:.2f} s without reaching the goal (final error "
+                f"{summary['goal_error_m']:.3f} m)")
+
+    def _warnings(self) -> list[str]:
+        """What degraded the run without ending it, one line each."""
+        out = []
+        metrics, ctrl = self.metrics, self.controller
+        fallbacks = metrics.filter_status.get("fallback", 0)
+        if fallbacks:
+            total = sum(metrics.filter_status.values())
+            out.append(f"safety filter: brake fallback on {fallbacks} of {total} planner ticks, "
+                       f"first at {metrics.first_fallback_s:.3f} s")
+        estimator = ctrl.estimator
+        if estimator is not None:
+            if estimator.dropped_samples:
+                out.append(f"estimation: {estimator.dropped_samples} non-finite force samples "
+                           "dropped")
+            for i, estimate in sorted(estimator.estimates.items()):
+                if estimate.best.n_samples == 0 and not estimate.best.known:
+                    out.append(f"estimation: no contact samples for box "
+                               f"'{self.scene.box_names[i]}'; its mass is unknown (it ranks "
+                               "by the unknown-first rule)")
+        return out
 
     def _account(self, tick: int, push: np.ndarray, goal: np.ndarray, tolerance: float,
                  log_every: int) -> None:
@@ -267,6 +362,8 @@ class Episode:
                 metrics.min_h_planner[name] = min(metrics.min_h_planner[name], h)
             status = plan.result.status
             metrics.filter_status[status] = metrics.filter_status.get(status, 0) + 1
+            if status == "fallback" and metrics.first_fallback_s is None:
+                metrics.first_fallback_s = float(d.time)
             metrics.max_slack = max(metrics.max_slack, *plan.result.slack, 0.0)
         estimator = ctrl.estimator
         if estimator is not None and tick % ctrl.planner_every == 0 and estimator.in_contact.any():
@@ -499,6 +596,8 @@ def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
     """
     if video and out_dir is None:
         raise ValueError("video needs out_dir: the video is written to out_dir/video.mp4")
+    if out_dir is not None:
+        remove_partial_files(out_dir)  # left by an earlier run killed while writing
     episode = Episode(scenario, method, seed)
     with contextlib.ExitStack() as resources:
         recorder = None
@@ -510,13 +609,30 @@ def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
             episode.on_step = recorder.maybe_capture
         summary = episode.run(progress=progress)
         if out_dir is not None:
-            out_dir = pathlib.Path(out_dir)
-            out_dir.mkdir(parents=True, exist_ok=True)
-            episode.write_log(out_dir / "log.npz")
-            atomic_write_json(out_dir / "summary.json", summary)
-            if recorder is not None:
-                recorder.write(out_dir / "video.mp4")
+            write_result(pathlib.Path(out_dir), summary, episode, recorder)
     return summary
+
+
+def write_result(out_dir: pathlib.Path, summary: dict[str, Any], episode: Episode,
+                 recorder: Any = None) -> None:
+    """Write an episode's result into ``out_dir`` as one set: ``summary.json`` marks it complete.
+
+    Each file is atomic (`safewalk.io`). Across files: an older ``summary.json`` is removed
+    first and the new one written last, so a directory holding a ``summary.json`` always has
+    the log (and video) of that same run, whenever the process dies.
+
+    Args:
+        out_dir: Output folder (created).
+        summary: The episode's summary.
+        episode: The finished episode (its log).
+        recorder: A `VideoRecorder` whose frames go to ``video.mp4``, or None.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "summary.json").unlink(missing_ok=True)
+    episode.write_log(out_dir / "log.npz")
+    if recorder is not None:
+        recorder.write(out_dir / "video.mp4")
+    atomic_write_json(out_dir / "summary.json", summary)
 
 
 def bench(scenario: Scenario, seconds: float = 5.0, repeats: int = 3) -> dict[str, Any]:

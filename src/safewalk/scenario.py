@@ -162,6 +162,12 @@ def _check_finite(path: str, values: Sequence[float], length: int | None = None)
             raise ScenarioError(f"expected a finite number, got {value!r}", path=(path, i))
 
 
+def _check_yaw(path: str, yaw: float) -> None:
+    # One turn either way is plenty; a huge angle is a typo (degrees?) and loses precision.
+    if not (math.isfinite(yaw) and abs(yaw) <= 2.0 * math.pi):
+        raise ScenarioError(f"expected an angle in [-2π, 2π] rad, got {yaw!r}", path=(path,))
+
+
 def _check_extent(path: str, xy: Sequence[float]) -> None:
     if max(abs(xy[0]), abs(xy[1])) > MAX_EXTENT_M:
         raise ScenarioError(
@@ -218,7 +224,7 @@ class Obstacle:
                 f"expected a friction coefficient in [0, {MAX_FRICTION:g}], got {self.friction!r}",
                 path=("friction",),
             )
-        _check_finite("yaw", (self.yaw,))
+        _check_yaw("yaw", self.yaw)
 
     def corners(self) -> list[tuple[float, float]]:
         """Footprint corners in the world frame [m], counter-clockwise.
@@ -347,7 +353,7 @@ class Scenario:
         for key in ("start", "goal"):
             _check_finite(key, getattr(self, key), 2)
             _check_extent(key, getattr(self, key))
-        _check_finite("start_yaw", (self.start_yaw,))
+        _check_yaw("start_yaw", self.start_yaw)
         if self.stop_after_goal_s is not None and not (
                 math.isfinite(self.stop_after_goal_s) and self.stop_after_goal_s > 0.0):
             raise ScenarioError(f"expected a time > 0 s, got {self.stop_after_goal_s!r}",

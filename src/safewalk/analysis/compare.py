@@ -39,7 +39,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from safewalk.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, atomic_write_text
+from safewalk.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_npz,
+    atomic_write_text,
+    remove_partial_files,
+)
 from safewalk.scenario import Scenario
 
 __all__ = ["COMPARE_METHODS", "PAPER_RESULTS", "Comparison", "MethodResult", "VideoOptions",
@@ -229,11 +235,14 @@ def _simulate(scenario: Scenario, method: str, seed: int, run_dir: Path,
     episode.on_step = tracker
     summary = episode.run()
     run_dir.mkdir(parents=True, exist_ok=True)
+    remove_partial_files(run_dir)
+    # summary.json last, the older one removed first: it marks a complete set of run files.
+    (run_dir / "summary.json").unlink(missing_ok=True)
     episode.write_log(run_dir / "log.npz")
-    atomic_write_json(run_dir / "summary.json", summary)
     steps = np.array(tracker.steps, dtype=float).reshape(-1, 4)
     atomic_write_npz(run_dir / "footsteps.npz", t=steps[:, 0], step_length_x=steps[:, 1],
                      foot_xy=steps[:, 2:4])
+    atomic_write_json(run_dir / "summary.json", summary)
     data = episode.data
     final_boxes = np.array([[*data.xpos[b][:2], quat_yaw(data.xquat[b])]
                             for b in episode.scene.box_bodies]).reshape(-1, 3)

@@ -123,6 +123,11 @@ class OnlineEstimator:
         priority_margin: Relative mass margin before two boxes swap priority.
         gamma: Blend weight of the paper's estimate f̂ = γ f_cm + (1 − γ) f_imp.
         force_scale: Calibration factor applied to the force the mass estimators record.
+
+    Attributes:
+        dropped_samples: Planner ticks whose force estimate was not finite (e.g. a singular
+            swing-foot Jacobian); they are not recorded, so a box may end with no samples and
+            an unknown mass.
     """
 
     def __init__(self, robot_mass: float, lam: float, frictions: Sequence[float],
@@ -151,6 +156,7 @@ class OnlineEstimator:
         self.force_imp = np.zeros(3)
         self.force_id = np.zeros(3)
         self.in_contact = np.zeros(n, bool)
+        self.dropped_samples = 0
 
     def update(self, t: float, com: np.ndarray, com_vel: np.ndarray, pivot_xy: np.ndarray,
                tracking_error: float, foot_xy: np.ndarray, box_positions: np.ndarray,
@@ -191,13 +197,21 @@ class OnlineEstimator:
         self.force_cm = centroidal_interaction_force(self.mass, acc, ground, G)
         if foot_jacobian is not None and pd_torque is not None:
             jjt = foot_jacobian @ foot_jacobian.T
-            self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
+            try:
+                self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
+            except np.linalg.LinAlgError:  # a singular foot Jacobian: no impedance estimate
+                self.force_imp = np.full(3, np.nan)
         self.force_paper = blend(self.force_cm, self.force_imp, self.gamma)
         if foot_force_id is not None:
             self.force_id = -np.asarray(foot_force_id, float)
             self.force = self.force_id
         else:
             self.force = self.force_paper
+        if not np.isfinite(self.force).all():
+            # Degrade, do not fail: a sample that cannot be trusted is not recorded (the
+            # windows keep their state), and the count is reported.
+            self.dropped_samples += 1
+            return self.force
         for i, detector in enumerate(self.detectors):
             if i != probed_box:
                 self.in_contact[i] = False

@@ -338,8 +338,9 @@ class PaperFilter(SafetyFilter):
     (conflicting secondary conditions), u^i = u^d.
 
     With a single secondary row, stage 1 has a closed form for the only quantity the QP needs,
-    a₂ᵀu^i = max(a₂ᵀclip(u^d), b₂) (the row is active at u^i unless the box projection of u^d
-    satisfies it), and no QP is solved for it. ``exit_flags`` = ([stage 1[, stage 1 without
+    a₂ᵀu^i: a₂ᵀclip(u^d) if the box projection of u^d satisfies the row; else b₂ if the row
+    can hold in the box (it is active at u^i); else max(a₂ᵀu^d, b₂) (the projection without
+    the bounds). No QP is solved for it. ``exit_flags`` = ([stage 1[, stage 1 without
     bounds],] stage 2): stage-1 flags appear only when it is solved as a QP (several secondary
     rows); it is skipped when the secondary level is empty or W = 0, which leaves the
     primary-only projection.
@@ -399,12 +400,16 @@ class PaperFilter(SafetyFilter):
             w = self.weight
             if end - start == 1:
                 # One secondary row: only t = a₂ᵀu^i enters the QP, and it has a closed form.
-                # If the box projection u_c of u^d satisfies the row, u^i = u_c; otherwise the
-                # row is active at u^i, with or without the box, so t = b₂.
+                # If the box projection u_c of u^d satisfies the row, u^i = u_c. Otherwise, if
+                # the row can hold in the box, it is active at u^i: t = b₂. If it cannot, u^i
+                # is the unbounded projection of u^d onto the row: t = max(a₂ᵀu^d, b₂).
                 a0, a1, b2 = self._rows[start]
                 uc0 = min(max(ud0, -self._umax0), self._umax0)
                 uc1 = min(max(ud1, -self._umax1), self._umax1)
-                t = max(a0 * uc0 + a1 * uc1, b2)
+                t = a0 * uc0 + a1 * uc1
+                if t < b2:
+                    reachable = abs(a0) * self._umax0 + abs(a1) * self._umax1 >= b2
+                    t = b2 if reachable else max(a0 * ud0 + a1 * ud1, b2)
                 g00, g01, g11 = a0 * a0, a0 * a1, a1 * a1
                 self._f2[0] = -ud0 - w * t * a0
                 self._f2[1] = -ud1 - w * t * a1
