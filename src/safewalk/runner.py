@@ -197,8 +197,10 @@ class Episode:
             c = self.data.contact[i]
             other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
             if other in self._robot_geoms and other not in self._foot_geoms:
-                name = self.model.geom(other).name or f"geom {other}"
-                return f"robot geom '{name}' touched the floor"
+                body = self.model.body(self.model.geom_bodyid[other]).name
+                name = self.model.geom(other).name
+                what = f"geom '{name}'" if name else f"geom {other}"
+                return f"robot {what} of body '{body}' touched the floor"
         return ""
 
     def run(self, progress: bool = False) -> dict[str, Any]:
