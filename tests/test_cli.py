@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 import tomllib
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from safewalk.cli import main
 from safewalk.scenario import Scenario, load_scenario, scenario_from_dict
@@ -151,3 +153,30 @@ def test_scenario_show_does_not_import_mujoco():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 0, result.stderr
+
+
+# Every numeric option of every command, with the base arguments the command needs.
+NUMERIC_OPTIONS = [
+    (["run", "paper"], "--seed"), (["compare", "paper"], "--seed"),
+    (["compare", "paper"], "--workers"), (["compare", "paper"], "--video-fps"),
+    (["compare", "paper"], "--video-size"), (["estimate", "paper"], "--seed"),
+    (["view", "paper"], "--seed"), (["bench"], "--seconds"), (["bench"], "--repeats"),
+    (["sweep", "paper", "--method", "cbf", "--out", "unused", "--n", "2"], "--workers"),
+    (["sweep", "paper", "--method", "cbf", "--out", "unused", "--workers", "1"], "--n"),
+    (["sweep", "paper", "--method", "cbf", "--out", "unused", "--n", "2"], "--seed"),
+    (["margin"], "--n"), (["margin"], "--validate"), (["margin"], "--workers"),
+    (["margin"], "--seed"),
+]
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(case=st.sampled_from(NUMERIC_OPTIONS),
+       value=st.one_of(st.integers(max_value=-1).map(str),
+                       st.sampled_from(["", "x", "1.5.2", "nan", "inf", "-inf", "1e999", "0x",
+                                        "--", "1,2", "²"]),
+                       st.text(alphabet="abcxyz!@#%", min_size=1, max_size=6)))
+def test_bad_numeric_option_is_one_error_line_naming_it(case, value, capsys):
+    base, option = case
+    line = one_error_line(capsys, 2, [*base, f"{option}={value}"])
+    assert f"argument {option}" in line

@@ -78,6 +78,13 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise _UsageError(f"{message} (see '{self.prog} --help')")
 
+    def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
+        # argparse drops a "--" given as an option's value (--seed=--) and then returns []
+        # without calling the option's type: the option would silently get a list.
+        if action.option_strings and action.nargs is None and arg_strings == ["--"]:
+            self.error(f"argument {'/'.join(action.option_strings)}: expected a value, got '--'")
+        return super()._get_values(action, arg_strings)
+
 
 def _int_at_least(minimum: int, expected: str) -> Callable[[str], int]:
     """An argparse type: a whole number >= ``minimum``; ``expected`` names it in errors."""
