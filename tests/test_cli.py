@@ -1,5 +1,7 @@
+import signal
 import subprocess
 import sys
+import time
 import types
 from pathlib import Path
 
@@ -180,3 +182,42 @@ def test_bad_numeric_option_is_one_error_line_naming_it(case, value, capsys):
     base, option = case
     line = one_error_line(capsys, 2, [*base, f"{option}={value}"])
     assert f"argument {option}" in line
+
+
+# A child whose command is inside a C-to-Python callback when SIGTERM comes (as numba's
+# compiler is, through llvmlite): the handler's exception is swallowed there, so the CLI must
+# re-send the signal until the command unwinds.
+SIGTERM_IN_CALLBACK = """
+import ctypes, pathlib, sys, time
+import safewalk.cli as cli
+
+def slow():
+    pathlib.Path(sys.argv[1]).touch()
+    time.sleep(1.5)
+
+callback = ctypes.CFUNCTYPE(None)(slow)
+
+def command(args):
+    callback()
+    time.sleep(60)  # only a re-sent SIGTERM ends this early
+    return 0
+
+cli._cmd_scenario_list = command
+sys.exit(cli.main(["scenario", "list"]))
+"""
+
+
+def test_sigterm_swallowed_in_a_callback_is_sent_again(tmp_path):
+    ready = tmp_path / "ready"
+    process = subprocess.Popen([sys.executable, "-c", SIGTERM_IN_CALLBACK, str(ready)],
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not ready.exists():
+        assert process.poll() is None and time.monotonic() < deadline
+        time.sleep(0.01)
+    start = time.monotonic()
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=30)
+    assert "Exception ignored" in err  # the first delivery was swallowed, as in the wild
+    assert process.returncode == 143 and err.rstrip().endswith("safewalk: error: terminated")
+    assert time.monotonic() - start < 10

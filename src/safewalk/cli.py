@@ -40,6 +40,7 @@ import math
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -576,6 +577,10 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
+_SIGTERM_RETRY_S = 0.5
+"""Delay before SIGTERM is re-sent in case its exception was swallowed [s]."""
+
+
 class _Terminated(Exception):
     """SIGTERM arrived (raised from the signal handler, so the stack unwinds)."""
 
@@ -615,9 +620,20 @@ def _configure_logging() -> None:
 
 @contextlib.contextmanager
 def _sigterm_unwinds() -> Any:
-    """Turn SIGTERM into an exception while the command runs (main thread only)."""
+    """Turn SIGTERM into an exception while the command runs (main thread only).
+
+    An exception raised by a signal handler while C code is calling back into Python is
+    swallowed (seen: numba compiling through llvmlite's ctypes callbacks printed "Exception
+    ignored" and the run went on). So each delivery also re-sends SIGTERM after
+    `_SIGTERM_RETRY_S`, until the stack has unwound and the timer is cancelled.
+    """
+    timers: list[threading.Timer] = []
 
     def handler(signum: int, frame: object) -> NoReturn:
+        timer = threading.Timer(_SIGTERM_RETRY_S, os.kill, (os.getpid(), signal.SIGTERM))
+        timer.daemon = True
+        timer.start()
+        timers.append(timer)
         raise _Terminated
 
     try:
@@ -628,6 +644,8 @@ def _sigterm_unwinds() -> Any:
     try:
         yield
     finally:
+        for timer in timers:
+            timer.cancel()
         signal.signal(signal.SIGTERM, previous)
 
 
