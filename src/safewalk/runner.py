@@ -25,7 +25,7 @@ import math
 import pathlib
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -598,8 +598,6 @@ def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
     """
     if video and out_dir is None:
         raise ValueError("video needs out_dir: the video is written to out_dir/video.mp4")
-    if out_dir is not None:
-        remove_partial_files(out_dir)  # left by an earlier run killed while writing
     episode = Episode(scenario, method, seed)
     with contextlib.ExitStack() as resources:
         recorder = None
@@ -616,22 +614,28 @@ def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
 
 
 def write_result(out_dir: pathlib.Path, summary: dict[str, Any], episode: Episode,
-                 recorder: Any = None) -> None:
+                 recorder: Any = None,
+                 arrays: Mapping[str, Mapping[str, np.ndarray]] | None = None) -> None:
     """Write an episode's result into ``out_dir`` as one set: ``summary.json`` marks it complete.
 
-    Each file is atomic (`safewalk.io`). Across files: an older ``summary.json`` is removed
-    first and the new one written last, so a directory holding a ``summary.json`` always has
-    the log (and video) of that same run, whenever the process dies.
+    Each file is atomic (`safewalk.io`). Across files: temporary files a killed earlier writer
+    left are removed, an older ``summary.json`` is removed first and the new one written last,
+    so a directory holding a ``summary.json`` always has the log (and video, and extra arrays)
+    of that same run, whenever the process dies.
 
     Args:
         out_dir: Output folder (created).
         summary: The episode's summary.
         episode: The finished episode (its log).
         recorder: A `VideoRecorder` whose frames go to ``video.mp4``, or None.
+        arrays: Further ``.npz`` files of the run, file name → arrays by name.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
+    remove_partial_files(out_dir)
     (out_dir / "summary.json").unlink(missing_ok=True)
     episode.write_log(out_dir / "log.npz")
+    for name, content in (arrays or {}).items():
+        atomic_write_npz(out_dir / name, **content)
     if recorder is not None:
         recorder.write(out_dir / "video.mp4")
     atomic_write_json(out_dir / "summary.json", summary)

@@ -39,13 +39,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from safewalk.io import (
-    atomic_write_bytes,
-    atomic_write_json,
-    atomic_write_npz,
-    atomic_write_text,
-    remove_partial_files,
-)
+from safewalk.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from safewalk.scenario import Scenario
 
 __all__ = ["COMPARE_METHODS", "PAPER_RESULTS", "Comparison", "MethodResult", "VideoOptions",
@@ -224,7 +218,7 @@ def _simulate(scenario: Scenario, method: str, seed: int, run_dir: Path,
     """Simulation job: run one episode, write its files, return what the parent needs."""
     from safewalk.analysis.estimation import estimates_from_episode
     from safewalk.robot.kinematics import quat_yaw
-    from safewalk.runner import Episode
+    from safewalk.runner import Episode, write_result
 
     try:
         episode = Episode(scenario, method, seed)
@@ -234,15 +228,9 @@ def _simulate(scenario: Scenario, method: str, seed: int, run_dir: Path,
     tracker = _RunTracker(episode, fps)
     episode.on_step = tracker
     summary = episode.run()
-    run_dir.mkdir(parents=True, exist_ok=True)
-    remove_partial_files(run_dir)
-    # summary.json last, the older one removed first: it marks a complete set of run files.
-    (run_dir / "summary.json").unlink(missing_ok=True)
-    episode.write_log(run_dir / "log.npz")
     steps = np.array(tracker.steps, dtype=float).reshape(-1, 4)
-    atomic_write_npz(run_dir / "footsteps.npz", t=steps[:, 0], step_length_x=steps[:, 1],
-                     foot_xy=steps[:, 2:4])
-    atomic_write_json(run_dir / "summary.json", summary)
+    write_result(run_dir, summary, episode, arrays={"footsteps.npz": {
+        "t": steps[:, 0], "step_length_x": steps[:, 1], "foot_xy": steps[:, 2:4]}})
     data = episode.data
     final_boxes = np.array([[*data.xpos[b][:2], quat_yaw(data.xquat[b])]
                             for b in episode.scene.box_bodies]).reshape(-1, 3)
