@@ -47,6 +47,7 @@ from types import ModuleType
 from typing import Any, NoReturn
 
 from safewalk import __version__
+from safewalk.methods import DEFAULT_METHOD, METHOD_NAMES
 from safewalk.scenario import (
     Scenario,
     ScenarioError,
@@ -55,12 +56,8 @@ from safewalk.scenario import (
     scenario_to_toml,
 )
 
-__all__ = ["METHODS", "main"]
+__all__ = ["main"]
 
-METHODS = ("baseline", "cbf", "cbf-dob")
-"""Control methods of the paper: H-LIP + WBC only; + estimation and hierarchical CBF; + DOB."""
-
-DEFAULT_METHOD = "baseline"
 DEFAULT_BENCH_SCENARIO = "flat"
 DEFAULT_BENCH_SECONDS = 5.0
 
@@ -387,7 +384,7 @@ def _add_estimate(sub: argparse._SubParsersAction) -> None:
 def _add_run(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("run", help="run one closed-loop episode and write its results")
     _add_scenario_arguments(parser)
-    parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+    parser.add_argument("--method", choices=METHOD_NAMES, default=DEFAULT_METHOD,
                         help=f"control method (default: {DEFAULT_METHOD})")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="output directory (default: results/<scenario>-<method>-<seed>)")
@@ -402,7 +399,7 @@ def _add_view(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "view", help="watch one episode live in MuJoCo's interactive viewer (needs a display)")
     _add_scenario_arguments(parser)
-    parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+    parser.add_argument("--method", choices=METHOD_NAMES, default=DEFAULT_METHOD,
                         help=f"control method (default: {DEFAULT_METHOD})")
     parser.add_argument("--seed", type=_non_negative_int, default=0,
                         help="random seed for perception noise (default: 0)")
@@ -476,8 +473,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     _add_scenario_arguments(parser)
     parser.add_argument("--n", type=_positive_int, required=True, metavar="N",
                         help="number of randomised episodes (draws)")
-    parser.add_argument("--method", nargs="+", choices=METHODS, required=True, metavar="M",
-                        help=f"control methods, each run on every draw: {', '.join(METHODS)}")
+    parser.add_argument("--method", nargs="+", choices=METHOD_NAMES, required=True, metavar="M",
+                        help=f"control methods, each run on every draw: {', '.join(METHOD_NAMES)}")
     parser.add_argument("--out", metavar="DIR", required=True, help="output directory")
     parser.add_argument("--workers", type=_positive_int, default=None, metavar="W",
                         help="episodes run at once (default: the number of CPUs; with ray, "

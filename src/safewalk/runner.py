@@ -38,6 +38,7 @@ from safewalk.analysis.contact import box_geoms, robot_box_forces
 from safewalk.controller import BoxView, ControlFault, WalkingController
 from safewalk.estimation.probe import ProbePlanner
 from safewalk.io import atomic_write_json, atomic_write_npz, remove_partial_files
+from safewalk.methods import method_spec
 from safewalk.robot.kinematics import quat_yaw
 from safewalk.safety.cbf import footprint_radius, margin_for_extent
 from safewalk.safety.planner import SafetyPlanner
@@ -45,9 +46,6 @@ from safewalk.scenario import Scenario
 from safewalk.world.perception import BoxObserver
 from safewalk.world.scene import BoxSpec, Scene, build_scene
 
-METHODS = ("baseline", "cbf", "cbf-dob")
-SAFE_METHODS = ("cbf", "cbf-dob")  # methods with probing and the CBF safety planner
-DOB_METHODS = ("cbf-dob",)  # methods with the disturbance observer on the stepping law
 DOB_PLANES = ("sagittal", "lateral")
 FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
@@ -105,8 +103,7 @@ class Episode:
 
     def __init__(self, scenario: Scenario, method: str = "baseline", seed: int = 0,
                  probing: bool | None = None) -> None:
-        if method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+        spec = method_spec(method)
         self.scenario = scenario
         self.method = method
         self.seed = seed
@@ -119,10 +116,10 @@ class Episode:
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = self.scene.home_qpos(scenario.start, scenario.start_yaw)
         mujoco.mj_forward(self.model, self.data)
-        safe_method = method in SAFE_METHODS
+        safe_method = spec.safety
         # The safety methods learn the masses first: they always probe the boxes.
         if probing is None:
-            probing = cfg.probe.enabled or safe_method
+            probing = cfg.probe.enabled or spec.probes
         probing = probing and bool(scenario.obstacles)
         probe = ProbePlanner(cfg.probe, heading=scenario.start_yaw) if probing else None
         radii = [footprint_radius(o.size[:2]) for o in scenario.obstacles]
@@ -145,7 +142,7 @@ class Episode:
             self.scene, cfg, np.asarray(scenario.goal), heading=scenario.start_yaw,
             probe=probe, box_observer=self._box_view if probe or safety else None,
             box_frictions=[o.friction for o in scenario.obstacles], safety=safety,
-            dob=method in DOB_METHODS)
+            dob=spec.dob)
         names = [o.name for o in scenario.obstacles]
         self.metrics = EpisodeMetrics(**{key: dict.fromkeys(names, math.inf) for key in (
             "min_h", "min_h_probing", "min_h_planner", "min_clearance",

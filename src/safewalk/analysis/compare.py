@@ -40,12 +40,13 @@ from typing import Any, Literal
 import numpy as np
 
 from safewalk.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from safewalk.methods import METHOD_NAMES
 from safewalk.scenario import Scenario
 
 __all__ = ["COMPARE_METHODS", "PAPER_RESULTS", "Comparison", "MethodResult", "VideoOptions",
            "compare", "format_table"]
 
-COMPARE_METHODS = ("baseline", "cbf", "cbf-dob")
+COMPARE_METHODS = METHOD_NAMES
 DEFAULT_WORKERS = 2
 # The run whose contact samples give Fig. 5 (both safety methods probe alike; cbf always runs).
 ESTIMATION_METHOD = "cbf"
