@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from safewalk.analysis.contact import (
+from safewalk.world.truth import (
     box_floor_friction_coefficients,
     box_geoms,
     floor_box_forces,
@@ -125,7 +125,7 @@ def test_feet_keep_mu_one_and_boxes_keep_theirs():
     data = reset(scene)
     for _ in range(20):
         mujoco.mj_step(model, data)
-    feet = foot_floor_friction_coefficients(model, data, scene.index.foot_geoms)
+    feet = foot_floor_friction_coefficients(model, data, scene.layout.foot_geoms)
     assert feet.size >= 2 and np.all(feet == 1.0)
     box = box_floor_friction_coefficients(model, data, box_geoms(model, scene.box_bodies)[0])
     assert box.size >= 3 and np.all(box == 0.45)
@@ -174,7 +174,7 @@ def test_foot_box_force_is_zero_apart_and_pushes_back_in_contact():
     model = scene.model
     data = reset(scene)
     geoms = box_geoms(model, scene.box_bodies)
-    feet, robot = scene.index.foot_geoms, scene.index.robot_geoms
+    feet, robot = scene.layout.foot_geoms, scene.layout.robot_geoms
     nq_robot = model.jnt_qposadr[model.body_jntadr[scene.box_bodies[0]]]
     nv_robot = model.jnt_dofadr[model.body_jntadr[scene.box_bodies[0]]]
     home = data.qpos[:nq_robot].copy()

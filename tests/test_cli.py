@@ -10,6 +10,7 @@ import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from safewalk.analysis import render
 from safewalk.cli import main
 from safewalk.scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -93,7 +94,8 @@ def test_run_calls_runner_and_prints_summary(capsys, fake_runner, tmp_path):
     assert main(argv) == 0
     ((kind, scenario, kwargs),) = fake_runner
     assert kind == "run" and isinstance(scenario, Scenario) and scenario.duration_s == 5.0
-    assert kwargs == {"method": "cbf", "seed": 3, "out_dir": out, "video": True,
+    assert kwargs.pop("video") is render.VideoRecorder
+    assert kwargs == {"method": "cbf", "seed": 3, "out_dir": out,
                       "progress": False}
     text = capsys.readouterr().out
     assert "status: fell" in text and "goal error: 1.235 m" in text
@@ -105,7 +107,7 @@ def test_run_default_out_dir(capsys, fake_runner):
     assert main(["run", "flat"]) == 0
     (_, _, kwargs), = fake_runner
     assert kwargs["out_dir"] == Path("results") / "flat-baseline-0"
-    assert kwargs["progress"] is True and kwargs["video"] is False
+    assert kwargs["progress"] is True and kwargs["video"] is None
 
 
 def test_run_out_is_a_file(capsys, fake_runner, tmp_path):
@@ -115,7 +117,7 @@ def test_run_out_is_a_file(capsys, fake_runner, tmp_path):
 
 
 def test_model_not_found_is_exit_1(capsys, fake_runner, monkeypatch):
-    model = types.ModuleType("safewalk.robot.model")
+    model = types.ModuleType("safewalk.robots.cassie.model")
 
     class ModelNotFoundError(RuntimeError):
         pass
@@ -124,7 +126,7 @@ def test_model_not_found_is_exit_1(capsys, fake_runner, monkeypatch):
         raise ModelNotFoundError("Cassie model not found;\nset MENAGERIE_ROOT")
 
     model.ModelNotFoundError = ModelNotFoundError
-    monkeypatch.setitem(sys.modules, "safewalk.robot.model", model)
+    monkeypatch.setitem(sys.modules, "safewalk.robots.cassie.model", model)
     monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode", run_episode)
     line = one_error_line(capsys, 1, ["run", "flat"])
     assert "MENAGERIE_ROOT" in line

@@ -1,13 +1,13 @@
 import numpy as np
 
-from safewalk.estimation.online import OnlineEstimator
+from safewalk.estimation.online import OnlineEstimator, RobotSignals
 
 MASS, LAM = 33.3, 3.4
 
 
 def _feed(est, t, com, com_vel, pivot):
     still = np.zeros((1, 3))
-    return est.update(t, com, com_vel, pivot, 0.0, np.array([-5.0, 0.0]),
+    return est.update(RobotSignals(t, com, com_vel, pivot, 0.0, np.array([-5.0, 0.0])),
                       np.array([[1.0, 0.0, 0.15]]), still, np.array([[0.15, 0.15]]))
 
 
@@ -42,9 +42,9 @@ def test_impedance_force_balances_the_pd_torque_and_blends():
     est = OnlineEstimator(MASS, LAM, [0.5], gamma=0.25)
     jac = np.hstack((np.diag([0.5, 1.0, 2.0]), np.zeros((3, 2))))
     tau = np.array([1.0, 2.0, 3.0, 0.0, 0.0])
-    est.update(0.0, np.array([0.0, 0.0, 0.85]), np.zeros(3), np.zeros(2), 0.0,
-               np.array([-5.0, 0.0]), np.array([[1.0, 0.0, 0.15]]), np.zeros((1, 3)),
-               np.array([[0.15, 0.15]]), jac, tau)
+    signals = RobotSignals(0.0, np.array([0.0, 0.0, 0.85]), np.zeros(3), np.zeros(2), 0.0,
+                           np.array([-5.0, 0.0]), jac, tau)
+    est.update(signals, np.array([[1.0, 0.0, 0.15]]), np.zeros((1, 3)), np.array([[0.15, 0.15]]))
     # Jᵀ f = τ on the leg's joints: f = (J Jᵀ)⁻¹ J τ.
     np.testing.assert_allclose(est.force_imp, [2.0, 2.0, 1.5])
     np.testing.assert_allclose(est.force, 0.25 * est.force_cm + 0.75 * est.force_imp)

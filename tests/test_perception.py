@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from safewalk.scenario import Perception
-from safewalk.world.perception import BoxAccelerationFilter, BoxObserver
+from safewalk.world.perception import BoxObserver
 from safewalk.world.scene import BoxSpec, build_scene
 
 
@@ -169,76 +169,3 @@ def test_rejects_a_body_without_free_joint(scene):
         BoxObserver(scene.model, [foot], Perception(), np.random.default_rng(0))
     with pytest.raises(ValueError, match="not a free body"):
         BoxObserver(scene.model, [0], Perception(), np.random.default_rng(0))
-
-
-# ---------------------------------------------------------------------------------------------
-# BoxAccelerationFilter
-# ---------------------------------------------------------------------------------------------
-
-DT = 0.0005
-
-
-def run_filter(filt, times, velocities):
-    return np.array([filt.update(t, v) for t, v in zip(times, velocities, strict=True)])
-
-
-def test_ramp_gives_the_exact_acceleration_and_the_designed_lag():
-    accel = np.array([[0.8, -0.3, 0.0], [2.0, 1.0, -0.5]])
-    filt = BoxAccelerationFilter(2, cutoff_hz=10.0)
-    times = np.arange(0, 0.6, DT)
-    out = run_filter(filt, times, times[:, None, None] * accel)
-    assert np.array_equal(out[0], np.zeros((2, 3)))
-    np.testing.assert_allclose(out[-1], accel, rtol=1e-6, atol=1e-9)
-    # Butterworth lag 2ζ/ω = √2 / (2π · 10 Hz) = 22.5 ms.
-    assert filt.ramp_lag_s == pytest.approx(math.sqrt(2) / (2 * math.pi * 10.0))
-    np.testing.assert_allclose(filt.velocity, accel * (times[-1] - filt.ramp_lag_s),
-                               rtol=1e-6, atol=1e-9)
-    np.testing.assert_array_equal(filt.acceleration, out[-1])
-
-
-def test_ramp_at_irregular_times_is_still_exact():
-    rng = np.random.default_rng(0)
-    times = np.cumsum(rng.uniform(0.0002, 0.002, size=800))
-    filt = BoxAccelerationFilter(1, cutoff_hz=10.0)
-    out = run_filter(filt, times, (times - times[0])[:, None, None] * [[1.5, -2.0, 0.0]])
-    np.testing.assert_allclose(out[-1], [[1.5, -2.0, 0.0]], rtol=1e-6, atol=1e-9)
-
-
-@pytest.mark.parametrize(("freq", "gain", "phase"), [
-    (1.0, 1.0 / math.sqrt(1 + 0.1 ** 4), math.atan2(math.sqrt(2) * 0.1, 1 - 0.01)),
-    (10.0, 1.0 / math.sqrt(2.0), math.pi / 2),
-    (50.0, 1.0 / math.sqrt(1 + 5.0 ** 4), math.pi - math.atan2(math.sqrt(2) * 5, 25 - 1)),
-])
-def test_sine_attenuation_and_phase_are_butterworth(freq, gain, phase):
-    # v = sin(ω t), true a = ω cos(ω t); a steady estimate is gain·ω·cos(ω t − phase).
-    filt = BoxAccelerationFilter(1, cutoff_hz=10.0)
-    w = 2 * math.pi * freq
-    times = np.arange(0, 1.0 + 3.0 / freq, DT)
-    v = np.zeros((len(times), 1, 3))
-    v[:, 0, 0] = np.sin(w * times)
-    out = run_filter(filt, times, v)[:, 0, 0]
-    tail = times > 0.5  # transients (≈ 70 ms) long gone
-    basis = np.column_stack([np.cos(w * times[tail]), np.sin(w * times[tail])])
-    c, s = np.linalg.lstsq(basis, out[tail], rcond=None)[0]
-    # Tustin's frequency warping moves the 50 Hz gain by 0.2%.
-    assert math.hypot(c, s) / w == pytest.approx(gain, rel=3e-3)
-    assert math.atan2(s, c) == pytest.approx(phase, abs=2e-3)
-
-
-def test_repeated_time_returns_the_last_estimate_and_backwards_time_fails():
-    filt = BoxAccelerationFilter(1)
-    filt.update(0.0, [[0.0, 0.0, 0.0]])
-    first = filt.update(0.01, [[0.1, 0.0, 0.0]])
-    np.testing.assert_array_equal(filt.update(0.01, [[5.0, 5.0, 5.0]]), first)
-    np.testing.assert_array_equal(filt.update(0.011, [[0.1, 0.0, 0.0]])[0, 1:], [0.0, 0.0])
-    with pytest.raises(ValueError, match="backwards"):
-        filt.update(0.005, [[0.0, 0.0, 0.0]])
-
-
-def test_filter_validates_its_input():
-    with pytest.raises(ValueError, match="shape"):
-        BoxAccelerationFilter(2).update(0.0, np.zeros((1, 3)))
-    with pytest.raises(ValueError, match="cutoff"):
-        BoxAccelerationFilter(1, cutoff_hz=0.0)
-    with pytest.raises(ValueError, match="damping"):
-        BoxAccelerationFilter(1, damping=-1.0)

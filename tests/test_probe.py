@@ -2,14 +2,18 @@ import numpy as np
 import pytest
 
 from safewalk.config import ProbeConfig
-from safewalk.estimation.probe import LEFT, RIGHT, ProbePlanner
+from safewalk.behaviour.probe import ProbePlanner
+from safewalk.biped import LEFT, RIGHT
+from safewalk.geometry import HeadingFrame
+
+FRAME = HeadingFrame.from_yaw(0.0)
 
 BOXES = np.array([[1.0, -0.4, 0.15], [1.0, 0.4, 0.15]])
 HALF = np.array([0.15, 0.15])
 
 
 def test_visits_nearest_box_first_with_the_leg_on_its_side():
-    planner = ProbePlanner(ProbeConfig())
+    planner = ProbePlanner(ProbeConfig(), FRAME)
     target = planner.update(np.array([0.0, -0.05]), BOXES, HALF, step_completed=False)
     assert target.phase == "approach" and target.box == 0
     cfg = ProbeConfig()
@@ -25,7 +29,7 @@ def test_visits_nearest_box_first_with_the_leg_on_its_side():
 
 def test_kicks_after_dwelling_then_settles_then_moves_on():
     cfg = ProbeConfig(dwell_steps=2, settle_steps=1)
-    planner = ProbePlanner(cfg)
+    planner = ProbePlanner(cfg, FRAME)
     at = np.array([0.85 - cfg.standoff, -0.4 + cfg.foot_offset])
     phases = [planner.update(at, BOXES, HALF, step_completed=True).phase for _ in range(3)]
     assert phases[-1] == "kick"
@@ -45,7 +49,7 @@ def test_kicks_after_dwelling_then_settles_then_moves_on():
 
 def test_leaving_the_standoff_restarts_the_dwell():
     cfg = ProbeConfig(dwell_steps=2)
-    planner = ProbePlanner(cfg)
+    planner = ProbePlanner(cfg, FRAME)
     at = np.array([0.85 - cfg.standoff, -0.4 + cfg.foot_offset])
     planner.update(at, BOXES, HALF, step_completed=True)
     planner.update(at + np.array([0.2, 0.0]), BOXES, HALF, step_completed=True)  # pushed away
@@ -63,14 +67,14 @@ def _probe_both(planner):
 
 def test_done_after_all_boxes():
     cfg = ProbeConfig(dwell_steps=0, settle_steps=0, return_to_start=False)
-    planner = ProbePlanner(cfg)
+    planner = ProbePlanner(cfg, FRAME)
     _probe_both(planner)
     assert planner.done
     assert planner.update(np.zeros(2), BOXES, HALF, False).phase == "done"
 
 
 def test_returns_to_the_start_before_done():
-    planner = ProbePlanner(ProbeConfig(dwell_steps=0, settle_steps=0))
+    planner = ProbePlanner(ProbeConfig(dwell_steps=0, settle_steps=0), FRAME)
     at = _probe_both(planner)
     assert planner.boxes_done and not planner.done
     target = planner.update(at, BOXES, HALF, False)
@@ -82,7 +86,7 @@ def test_returns_to_the_start_before_done():
 
 def test_settle_steps_back_from_the_standoff():
     cfg = ProbeConfig(dwell_steps=0, settle_steps=3, retreat=0.15)
-    planner = ProbePlanner(cfg)
+    planner = ProbePlanner(cfg, FRAME)
     at = planner.update(np.array([0.0, -0.4]), BOXES, HALF, False).standoff
     planner.update(at, BOXES, HALF, step_completed=True)
     planner.kick_finished()
@@ -101,7 +105,7 @@ def test_probe_config_rejects_bad_values():
 def test_an_unknown_box_is_poked_again_up_to_max_pokes():
     cfg = ProbeConfig(dwell_steps=0, settle_steps=0, max_pokes=2)
     probed = []
-    planner = ProbePlanner(cfg, on_probed=lambda box: probed.append(box) or False)
+    planner = ProbePlanner(cfg, FRAME, classify=lambda box: probed.append(box) or False)
     at = planner.update(np.array([0.0, -0.3]), BOXES, HALF, False).standoff
     for _ in range(2):
         assert planner.update(at, BOXES, HALF, step_completed=True).phase == "kick"

@@ -167,7 +167,7 @@ def test_view_without_display_exits_2_pointing_to_video(monkeypatch, capsys):
 
 def test_video_needs_an_output_directory():
     with pytest.raises(ValueError, match="out_dir"):
-        run_episode(load_scenario("flat"), video=True)
+        run_episode(load_scenario("flat"), video=render.VideoRecorder)
 
 
 def test_run_video_writes_the_episode_mp4(ball, tmp_path, capsys):

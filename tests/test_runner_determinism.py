@@ -103,15 +103,15 @@ def _check_whole_or_nothing(out):
 # hangs: the parent kills it there, between the log and the summary, the worst moment.
 HANG_AT_SUMMARY = """
 import pathlib, sys, time
-import safewalk.runner as runner
+import safewalk.runner.results as results
 from safewalk.scenario import load_scenario
 
 def hang(path, obj):
     pathlib.Path(sys.argv[2]).touch()
     time.sleep(120)
 
-runner.atomic_write_json = hang
-runner.run_episode(load_scenario("flat", ["duration_s=1.0"]), out_dir=pathlib.Path(sys.argv[1]))
+results.atomic_write_json = hang
+results.run_episode(load_scenario("flat", ["duration_s=1.0"]), out_dir=pathlib.Path(sys.argv[1]))
 """
 
 

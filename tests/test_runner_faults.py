@@ -8,12 +8,14 @@ import logging
 import numpy as np
 import pytest
 
-import safewalk.controller as controller_module
+import safewalk.estimation.interaction as interaction_module
 import safewalk.safety.filter as filter_module
+import safewalk.wbc.whole_body as whole_body_module
+from safewalk.behaviour.navigation import Navigator
+from safewalk.behaviour.probe import ProbePlanner
 from safewalk.cli import main
-from safewalk.controller import FAULT_LAYERS, WalkingController
-from safewalk.estimation.probe import ProbePlanner
-from safewalk.navigation import Navigator
+from safewalk.faults import FAULT_LAYERS
+from safewalk.gait.stepping import StepPlan, SteppingLaw
 from safewalk.runner import Episode
 from safewalk.safety.planner import SafetyPlanner
 from safewalk.scenario import load_scenario
@@ -79,9 +81,13 @@ def test_fault_layers_are_the_documented_ones():
     assert FAULT_LAYERS == ("physics", "perception", "navigation", "safety", "gait", "wbc")
 
 
+def nan_step(plan):
+    return StepPlan(float("nan"), plan.y, plan.correction)
+
+
 def test_nan_step_length_is_a_gait_fault(monkeypatch, caplog):
-    wrapper = later(WalkingController._step_lengths, lambda r: (float("nan"), r[1]))
-    monkeypatch.setattr(WalkingController, "_step_lengths", wrapper)
+    wrapper = later(SteppingLaw.plan, nan_step)
+    monkeypatch.setattr(SteppingLaw, "plan", wrapper)
     episode = Episode(flat())
     clock(episode, wrapper)
     assert_fault(*run_logged(caplog, episode), "gait")
@@ -96,7 +102,7 @@ def test_nan_desired_velocity_is_a_navigation_fault(monkeypatch, caplog):
 
 
 def test_nan_ik_is_a_wbc_fault(monkeypatch, caplog):
-    solve = controller_module.wbc_solve_nb
+    solve = whole_body_module.wbc_solve_nb
     now = [0.0]
 
     def bad_solve(*args):
@@ -106,7 +112,7 @@ def test_nan_ik_is_a_wbc_fault(monkeypatch, caplog):
         return dq, qdot, rank, info, tau_ff
 
     bad_solve.now = now
-    monkeypatch.setattr(controller_module, "wbc_solve_nb", bad_solve)
+    monkeypatch.setattr(whole_body_module, "wbc_solve_nb", bad_solve)
     episode = Episode(flat())
     clock(episode, bad_solve)
     assert_fault(*run_logged(caplog, episode), "wbc")
@@ -209,7 +215,7 @@ def test_estimator_without_usable_samples_degrades(monkeypatch, caplog, tmp_path
     # Every force estimate is NaN: each sample is dropped, so the probed box ends with no
     # samples and an unknown mass, and the run goes on (probing the box takes ~7 s).
     nan_force = lambda *args, **kwargs: np.full(3, np.nan)  # noqa: E731
-    monkeypatch.setattr(controller_module, "contact_force_from_residual", nan_force)
+    monkeypatch.setattr(interaction_module, "contact_force_from_residual", nan_force)
     path = tmp_path / "one_box.toml"
     path.write_text(ONE_BOX)
     summary, lines = run_logged(caplog, Episode(load_scenario(str(path)), method="cbf"))
@@ -224,8 +230,8 @@ def test_estimator_without_usable_samples_degrades(monkeypatch, caplog, tmp_path
 
 
 def test_cli_reports_a_fault_without_a_traceback(monkeypatch, capsys, tmp_path):
-    wrapper = later(WalkingController._step_lengths, lambda r: (float("nan"), r[1]))
-    monkeypatch.setattr(WalkingController, "_step_lengths", wrapper)
+    wrapper = later(SteppingLaw.plan, nan_step)
+    monkeypatch.setattr(SteppingLaw, "plan", wrapper)
     original_init = Episode.__init__
 
     def init(self, *args, **kwargs):

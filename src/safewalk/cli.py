@@ -151,7 +151,7 @@ def _runner() -> ModuleType:
 def _start_errors() -> tuple[type[BaseException], ...]:
     """Exceptions meaning "the run could not start": no robot model, or no OpenGL for video."""
     errors = []
-    for module_name, name in (("safewalk.robot.model", "ModelNotFoundError"),
+    for module_name, name in (("safewalk.robots.cassie.model", "ModelNotFoundError"),
                               ("safewalk.analysis.render", "RenderError")):
         try:
             error = getattr(importlib.import_module(module_name), name, None)
@@ -216,13 +216,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         # MuJoCo's default GL backend (GLFW) needs a display; it reads MUJOCO_GL at import.
         os.environ.setdefault("MUJOCO_GL", "egl")
     runner = _runner()
+    video = None
+    if args.video:
+        from safewalk.analysis.render import VideoRecorder
+
+        video = VideoRecorder
     summary = _call_stack(
         runner.run_episode,
         scenario,
         method=args.method,
         seed=args.seed,
         out_dir=out_dir,
-        video=args.video,
+        video=video,
         progress=not args.quiet,
     )
     _print_summary(summary, out_dir)

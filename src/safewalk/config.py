@@ -264,7 +264,7 @@ class RatesConfig:
 
 @dataclass(frozen=True)
 class ProbeConfig:
-    """Probing of unknown boxes (``safewalk.estimation.probe``).
+    """Probing of unknown boxes (``safewalk.behaviour.probe``).
 
     Attributes:
         enabled: Kick each box once before heading to the goal (the estimation methods).

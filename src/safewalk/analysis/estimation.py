@@ -57,21 +57,21 @@ def estimates_from_episode(episode: Episode, summary: dict[str, Any]) -> dict[st
     """Fig. 5 results from the contact samples of an episode that has run (and probed).
 
     Args:
-        episode: The finished episode; without an estimator, every box has no samples.
+        episode: The finished episode; without probing, every box has no samples.
         summary: Its summary (``Episode.run``'s return value).
 
     Returns:
         As :func:`estimate_masses`.
     """
     scenario = episode.scenario
-    estimator = episode.controller.estimator
+    report = episode.controller.report()
     boxes: dict[str, Any] = {}
     for i, obstacle in enumerate(scenario.obstacles):
-        n = estimator.recorder.n_samples(i) if estimator is not None else 0
+        window = report.windows[i] if report is not None else None
+        n = len(window) if window is not None else 0
         entry: dict[str, Any] = {"true_mass_kg": obstacle.mass_kg, "friction": obstacle.friction,
                                  "n_samples": n, "estimates": {}}
         if n:
-            window = estimator.recorder.window(i)
             counts = _counts(n)
             entry["counts"] = list(counts)
             for method in METHODS:

@@ -36,7 +36,6 @@ import mujoco
 import numpy as np
 
 from safewalk.io import atomic_write_bytes
-from safewalk.robot.cassie import PELVIS_BODY
 
 if TYPE_CHECKING:
     from types import TracebackType
@@ -74,6 +73,15 @@ class RenderError(RuntimeError):
 
 class ViewerClosed(Exception):
     """The interactive viewer window was closed; raised from the step hook to end the episode."""
+
+
+def floating_base(model: mujoco.MjModel) -> int:
+    """The robot's floating base: the first body with a free joint (the robot precedes boxes)."""
+    for body in range(1, model.nbody):
+        joint = model.body_jntadr[body]
+        if joint >= 0 and model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_FREE:
+            return body
+    raise ValueError("the model has no free body to track")
 
 
 def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
@@ -150,7 +158,7 @@ class VideoRecorder:
         width: Frame width [px] (even, for the H.264 colour format).
         height: Frame height [px] (even).
         camera: Camera of the video: ``track``, ``side`` or ``top``.
-        track_body: Body the ``track`` camera follows (name or id).
+        track_body: Body the ``track`` camera follows (name or id); None: the floating base.
         course_center: Centre x, y of the fixed views [m].
         course_span: Ground length across the fixed views [m].
         crf: H.264 constant rate factor (lower is better quality and larger files).
@@ -165,7 +173,7 @@ class VideoRecorder:
 
     def __init__(self, model: mujoco.MjModel, *, fps: float = DEFAULT_FPS,
                  width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1],
-                 camera: CameraName = "track", track_body: str | int = PELVIS_BODY,
+                 camera: CameraName = "track", track_body: str | int | None = None,
                  course_center: Sequence[float] = DEFAULT_COURSE_CENTER,
                  course_span: float = DEFAULT_COURSE_SPAN, crf: float = 23.0,
                  full_quality: bool = False) -> None:
@@ -182,7 +190,8 @@ class VideoRecorder:
         self.crf = crf
         self.full_quality = full_quality
         self.n_frames = 0
-        self._body = model.body(track_body).id
+        self._body = (floating_base(model) if track_body is None
+                      else model.body(track_body).id)
         self._cameras = {view: fixed_camera(view, model, width / height, course_center,
                                             course_span) for view in ("side", "top")}
         self._track = _free_camera((0.0, 0.0, TRACK_HEIGHT), TRACK_DISTANCE, TRACK_AZIMUTH,
@@ -419,7 +428,7 @@ def view_episode(episode: Episode) -> dict[str, Any] | None:
 
     with mujoco.viewer.launch_passive(episode.model, episode.data) as viewer:
         viewer.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-        viewer.cam.trackbodyid = episode.scene.index.pelvis_body
+        viewer.cam.trackbodyid = episode.scene.layout.pelvis_body
         viewer.cam.distance = TRACK_DISTANCE
         viewer.cam.azimuth = TRACK_AZIMUTH
         viewer.cam.elevation = TRACK_ELEVATION

@@ -1,6 +1,6 @@
 """Online interaction-force and mass estimation from the controller's own signals.
 
-Per planner tick the controller hands over its COM state, the stance pivot, the swing foot's
+Per control tick the controller hands over its COM state, the stance pivot, the swing foot's
 tracking error and the perceived boxes (pose and twist, never mass or contact forces). This
 module forms the centroidal force estimate, detects foot–box contact, records contact windows
 per box and, when a box's probe is over, estimates its mass with the paper's estimator and the
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -100,6 +101,33 @@ class DerivativeFilter:
         return self.derivative
 
 
+class RobotSignals(NamedTuple):
+    """The robot's own signals of one control tick, from which the interaction force is estimated.
+
+    Attributes:
+        t: Time [s].
+        com: COM position (3,) [m].
+        com_velocity: COM velocity (3,) [m/s].
+        pivot_xy: Stance pivot x, y [m].
+        tracking_error: Swing-foot position tracking error norm [m].
+        foot_xy: Swing foot's front end x, y [m] (where it meets a box).
+        foot_jacobian: Swing-foot position Jacobian w.r.t. the swing motors (3, k), or None.
+        pd_torque: Swing-leg joint PD torque, feed-forward excluded (k,) [N·m], or None.
+        foot_force: Inverse-dynamics force on the swing foot (3,) [N]
+            (:func:`contact_force_from_residual`), or None.
+    """
+
+    t: float
+    com: np.ndarray
+    com_velocity: np.ndarray
+    pivot_xy: np.ndarray
+    tracking_error: float
+    foot_xy: np.ndarray
+    foot_jacobian: np.ndarray | None = None
+    pd_torque: np.ndarray | None = None
+    foot_force: np.ndarray | None = None
+
+
 @dataclass(frozen=True)
 class BoxEstimates:
     """Estimates of one box, by estimator name."""
@@ -158,37 +186,28 @@ class OnlineEstimator:
         self.in_contact = np.zeros(n, bool)
         self.dropped_samples = 0
 
-    def update(self, t: float, com: np.ndarray, com_vel: np.ndarray, pivot_xy: np.ndarray,
-               tracking_error: float, foot_xy: np.ndarray, box_positions: np.ndarray,
+    def update(self, signals: RobotSignals, box_positions: np.ndarray,
                box_velocities: np.ndarray, box_half_sizes: np.ndarray,
-               foot_jacobian: np.ndarray | None = None,
-               pd_torque: np.ndarray | None = None,
-               probed_box: int | None = None,
-               foot_force_id: np.ndarray | None = None) -> np.ndarray:
-        """One planner tick: force estimate, contact detection and window recording.
+               probed_box: int | None = None) -> np.ndarray:
+        """One control tick: force estimate, contact detection and window recording.
 
         Args:
-            t: Time [s].
-            com: COM position (3,) [m].
-            com_vel: COM velocity (3,) [m/s].
-            pivot_xy: Stance pivot x, y [m].
-            tracking_error: Swing-foot position tracking error norm [m].
-            foot_xy: Swing-foot centre x, y [m].
+            signals: The robot's own signals this tick.
             box_positions: Perceived box centres (n, 3) [m].
             box_velocities: Perceived box linear velocities (n, 3) [m/s].
             box_half_sizes: Half footprint extents (n, 2) along the box's own axes, taken as
                 axis-aligned here (the probed boxes are not turned) [m].
-            foot_jacobian: Swing-foot position Jacobian w.r.t. the swing motors (3, 5).
-            pd_torque: Swing-leg joint PD torque, feed-forward excluded (5,) [N·m].
             probed_box: The box being probed (kick or settle); only its contact is detected
                 and recorded (a touch while walking past is not a measurement), None for none.
-            foot_force_id: Inverse-dynamics force on the swing foot (3,) [N]
-                (:func:`contact_force_from_residual`); when given, the recorded force is its
-                reaction on the box, else the paper's blend.
 
         Returns:
-            The estimated force on the box being touched, world frame (3,) [N].
+            The estimated force on the box being touched, world frame (3,) [N]: the reaction
+            of the inverse-dynamics force when the signals carry one, else the paper's blend.
         """
+        t, com, com_vel, pivot_xy = signals.t, signals.com, signals.com_velocity, signals.pivot_xy
+        foot_jacobian, pd_torque = signals.foot_jacobian, signals.pd_torque
+        foot_force_id, tracking_error, foot_xy = (signals.foot_force, signals.tracking_error,
+                                                  signals.foot_xy)
         acc = self._com_acc.update(t, com_vel)
         box_acc = self._box_acc.update(t, box_velocities.reshape(-1)).reshape(-1, 3)
         ground = np.array([self.mass * self.lam ** 2 * (com[0] - pivot_xy[0]),

@@ -1,4 +1,4 @@
-"""The controller's view of the boxes: noisy pose and twist, and a causal acceleration estimate.
+"""The controller's view of the boxes: noisy pose and twist, and their footprint geometry.
 
 This is the only path from the simulated boxes to the controller (DESIGN.md 1): it reads each
 box's free joint (pose and twist) and nothing else, so the controller never sees a box's mass
@@ -24,9 +24,10 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from safewalk.percepts import BoxView
 from safewalk.scenario import Perception
 
-__all__ = ["BoxAccelerationFilter", "BoxObservation", "BoxObserver"]
+__all__ = ["BoxObservation", "BoxObserver", "BoxPerception"]
 
 
 @dataclass(frozen=True)
@@ -135,122 +136,29 @@ class BoxObserver:
         return BoxObservation(position, yaw, linear, angular, float(data.time))
 
 
-class BoxAccelerationFilter:
-    """Causal acceleration of each box from its observed velocity: a differentiating low-pass.
+class BoxPerception:
+    """The boxes as the controller sees them: an observer's noisy pose and twist plus geometry.
 
-    Per box and per world axis, the observed velocity ``v`` drives a second-order low-pass
-    whose state is the filtered velocity ``v_f`` and its derivative ``a_f``::
-
-        dv_f/dt = a_f
-        da_f/dt = ω² (v − v_f) − 2ζω a_f          ω = 2π f_c
-
-    so ``a_f`` is the exact time derivative of ``v_f`` and, from ``v`` to ``a_f``,
-    ``A(s) = s · ω² / (s² + 2ζω s + ω²)``: the derivative seen through a low-pass ``H(s)``
-    (Butterworth for the default ``ζ = 1/√2``: ``|H| = 1/√(1 + (f/f_c)⁴)``, −3 dB and 90° of
-    phase lag at ``f_c``). Steady responses: a constant acceleration (velocity ramp) is
-    recovered exactly, with ``v_f`` lagging ``v`` by ``2ζ/ω`` seconds (22.5 ms at 10 Hz).
-    The velocity estimate ``v_f`` is exposed too, so a caller fitting ``f = m (a + μ g v̂)``
-    uses velocity and acceleration filtered alike (DESIGN.md 2: least squares needs signals
-    smoothed alike; a force fed through a filter with the same ``H(s)`` lines up with both).
-
-    Discretisation: trapezoidal (Tustin) between successive samples, which keeps the DC gain
-    and the ramp response exact and is unconditionally stable for any step; its frequency
-    warping at 2 kHz (0.008% at 10 Hz, 0.2% at 50 Hz) is ignored. The step may vary between
-    calls; the discrete matrices are recomputed only when it changes.
-
-    The first sample initialises ``v_f = v``, ``a_f = 0`` (a box is at rest before it is
-    touched), so the estimate needs about ``3/(ζω)`` (≈ 70 ms at 10 Hz) to settle after a
-    start with the box already moving.
+    The geometry (the boxes' size) is what a camera sees; masses and contact forces are never
+    passed.
 
     Args:
-        n_boxes: Number of boxes.
-        cutoff_hz: Cutoff frequency ``f_c`` [Hz].
-        damping: Damping ratio ``ζ`` of the low-pass.
-
-    Raises:
-        ValueError: Non-positive cutoff or damping, or negative box count.
+        observer: Reads the boxes' noisy pose and twist.
+        sizes: Footprint edge lengths (n, 2) [m].
+        heading: The robot's heading [rad], along which the half depths are measured.
     """
 
-    def __init__(self, n_boxes: int, cutoff_hz: float = 10.0,
-                 damping: float = 1.0 / math.sqrt(2.0)) -> None:
-        if n_boxes < 0:
-            raise ValueError(f"n_boxes must be >= 0, got {n_boxes}")
-        if not (cutoff_hz > 0.0 and math.isfinite(cutoff_hz)):
-            raise ValueError(f"cutoff_hz must be positive and finite, got {cutoff_hz}")
-        if not (damping > 0.0 and math.isfinite(damping)):
-            raise ValueError(f"damping must be positive and finite, got {damping}")
-        self._n = n_boxes
-        omega = 2.0 * math.pi * cutoff_hz
-        self._a = np.array([[0.0, 1.0], [-omega * omega, -2.0 * damping * omega]])
-        self._b = np.array([0.0, omega * omega])
-        self._lag = 2.0 * damping / omega
-        self._t: float | None = None
-        self._step = math.nan
-        self._phi = np.eye(2)
-        self._gamma = np.zeros(2)
-        # State rows: filtered velocity, acceleration; columns: box-major (n * 3) channels.
-        self._state = np.zeros((2, 3 * n_boxes))
-        self._u_prev = np.zeros(3 * n_boxes)
+    def __init__(self, observer: BoxObserver, sizes: ArrayLike, heading: float) -> None:
+        self._observer = observer
+        self._half_sizes = 0.5 * np.asarray(sizes, float).reshape(-1, 2)
+        self._sizes = np.asarray(sizes, float).reshape(-1, 2)
+        self._heading = float(heading)
 
-    @property
-    def ramp_lag_s(self) -> float:
-        """Delay of the filtered velocity behind a velocity ramp, ``2ζ/ω`` [s]."""
-        return self._lag
-
-    @property
-    def velocity(self) -> NDArray[np.float64]:
-        """``(n, 3)`` filtered velocity ``v_f`` [m/s], world frame, at the last update."""
-        return self._state[0].reshape(self._n, 3).copy()
-
-    @property
-    def acceleration(self) -> NDArray[np.float64]:
-        """``(n, 3)`` acceleration estimate ``a_f`` [m/s²], world frame, at the last update."""
-        return self._state[1].reshape(self._n, 3).copy()
-
-    def update(self, t: float, velocity: ArrayLike) -> NDArray[np.float64]:
-        """Feed one velocity sample and return the acceleration estimate.
-
-        Args:
-            t: Sample time [s]; must not decrease. A repeated time returns the last estimate
-                without using the new sample.
-            velocity: ``(n, 3)`` observed box velocities [m/s], world frame.
-
-        Returns:
-            ``(n, 3)`` acceleration estimates [m/s²], world frame (zeros on the first call).
-
-        Raises:
-            ValueError: Wrong shape, or ``t`` earlier than the previous sample.
-        """
-        u = np.asarray(velocity, dtype=float)
-        if u.shape != (self._n, 3):
-            raise ValueError(f"velocity must have shape ({self._n}, 3), got {u.shape}")
-        u = u.reshape(-1)
-        if self._t is None:
-            self._state[0] = u
-            self._state[1] = 0.0
-        else:
-            step = t - self._t
-            if step < 0.0:
-                raise ValueError(f"time went backwards: {t} after {self._t}")
-            if step == 0.0:
-                return self.acceleration
-            # Steps from accumulated float times differ in the last bits: only a real change
-            # of rate needs new matrices.
-            if not abs(step - self._step) <= 1e-9 * self._step:
-                self._discretise(step)
-            self._state = self._phi @ self._state + np.outer(self._gamma,
-                                                             0.5 * (u + self._u_prev))
-        self._t = float(t)
-        self._u_prev = u
-        return self.acceleration
-
-    def _discretise(self, step: float) -> None:
-        """Tustin matrices: ``x_k = Φ x_{k−1} + Γ (u_k + u_{k−1})/2``.
-
-        ``Φ = (I − A h/2)⁻¹ (I + A h/2)``, ``Γ = (I − A h/2)⁻¹ B h``.
-        """
-        half = 0.5 * step * self._a
-        inv = np.linalg.inv(np.eye(2) - half)
-        self._phi = inv @ (np.eye(2) + half)
-        self._gamma = inv @ self._b * step
-        self._step = step
+    def __call__(self, data: mujoco.MjData) -> BoxView:
+        """The boxes at ``data.time``."""
+        seen = self._observer.observe(data)
+        rel = seen.yaw - self._heading
+        sizes = self._sizes
+        half = 0.5 * (np.abs(np.cos(rel)) * sizes[:, 0] + np.abs(np.sin(rel)) * sizes[:, 1])
+        return BoxView(np.asarray(seen.position), np.asarray(seen.linear_velocity), half,
+                       self._half_sizes)

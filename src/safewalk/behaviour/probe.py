@@ -2,8 +2,9 @@
 
 A small state machine, pure Python/numpy: it sees the boxes' perceived poses and sizes (never
 their masses) and the robot's pelvis position and heading, and tells the walking controller
-where to stand and, once there, where the kicking swing foot should go. Frames: world, z up;
-"near face" is the face of the box footprint that faces the robot's heading.
+where to stand and, once there, where the kicking swing foot should go. It asks the estimator
+whether a box's mass is known once the box has settled (its ``classify`` callback). Frames:
+world, z up; "near face" is the face of the box footprint that faces the robot's heading.
 
 Per box: ``approach`` (walk to a standoff point in front of the near face, with the kicking
 foot lined up on the face centre) → ``kick`` (the next swing of the kicking leg is retargeted
@@ -18,15 +19,14 @@ swing with :meth:`ProbePlanner.kick_finished`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from safewalk.biped import LEFT, RIGHT
 from safewalk.config import ProbeConfig
-
-LEFT, RIGHT = 0, 1
+from safewalk.geometry import HeadingFrame
 
 
 @dataclass
@@ -50,23 +50,29 @@ class ProbeTarget:
     box: int | None
     phase: str
 
+    @property
+    def measured_box(self) -> int | None:
+        """The box whose contact is a measurement now (kicked or settling), or None."""
+        return self.box if self.phase in ("kick", "settle") else None
+
 
 class ProbePlanner:
     """Visit the boxes one by one, nearest first, and kick each once.
 
     Args:
         config: Probing parameters.
-        heading: Robot heading [rad]; the near face is the one facing it.
+        frame: The robot's heading frame; the near face is the one facing the heading.
+        classify: Called when a box's settle phase ends; returns whether its mass is now known
+            (None: always known). An unknown box (the poke did not slide it) is poked again,
+            up to ``max_pokes``.
     """
 
-    def __init__(self, config: ProbeConfig, heading: float = 0.0,
-                 on_probed: Callable[[int], bool] | None = None) -> None:
+    def __init__(self, config: ProbeConfig, frame: HeadingFrame,
+                 classify: Callable[[int], bool] | None = None) -> None:
         self.config = config
-        # Called when a box's settle phase ends; returns whether its mass is now known. An
-        # unknown box (the poke did not slide it) is poked again, up to ``max_pokes``.
-        self.on_probed = on_probed
+        self.classify = classify
         self.pokes: dict[int, int] = {}
-        self._c, self._s = math.cos(heading), math.sin(heading)
+        self._frame = frame
         self._order: list[int] | None = None
         self._current = 0
         self.phase = "approach"
@@ -89,24 +95,18 @@ class ProbePlanner:
         """Whether probing is over: every box probed and, if configured, the robot back."""
         return self.boxes_done and (not self.config.return_to_start or self._returned)
 
-    def _local(self, xy: np.ndarray) -> np.ndarray:
-        return np.array([self._c * xy[0] + self._s * xy[1], -self._s * xy[0] + self._c * xy[1]])
-
-    def _world(self, xy: np.ndarray) -> np.ndarray:
-        return np.array([self._c * xy[0] - self._s * xy[1], self._s * xy[0] + self._c * xy[1]])
-
     def _plan_box(self, pelvis: np.ndarray, centre: np.ndarray,
                   half_depth: float) -> tuple[np.ndarray, int, np.ndarray]:
         """Standoff pelvis point, kicking leg and kick target for one box."""
         cfg = self.config
-        rel = self._local(centre[:2] - pelvis)
+        rel = self._frame.to_local(centre[:2] - pelvis)
         leg = LEFT if rel[1] >= 0.0 else RIGHT
         side = 1.0 if leg == LEFT else -1.0
-        box_local = self._local(centre[:2])
+        box_local = self._frame.to_local(centre[:2])
         face = box_local[0] - half_depth
         standoff_local = np.array([face - cfg.standoff, box_local[1] - side * cfg.foot_offset])
         target_local = np.array([face + cfg.kick_depth, box_local[1]])
-        return self._world(standoff_local), leg, self._world(target_local)
+        return self._frame.to_world(standoff_local), leg, self._frame.to_world(target_local)
 
     def update(self, pelvis: np.ndarray, box_positions: np.ndarray, box_half_depths: np.ndarray,
                step_completed: bool) -> ProbeTarget:
@@ -147,7 +147,7 @@ class ProbePlanner:
                 self._enter("kick")
         elif self.phase == "settle" and self._steps_in_phase >= self.config.settle_steps:
             self.pokes[box] = self.pokes.get(box, 0) + 1
-            known = self.on_probed(box) if self.on_probed is not None else True
+            known = self.classify(box) if self.classify is not None else True
             if known or self.pokes[box] >= self.config.max_pokes:
                 self._current += 1
             self._enter("approach")
@@ -155,13 +155,14 @@ class ProbePlanner:
         kick = self.phase == "kick"
         goal = standoff
         if self.phase == "settle":
-            goal = standoff - self._world(np.array([self.config.retreat, 0.0]))
+            goal = standoff - self._frame.to_world(np.array([self.config.retreat, 0.0]))
         elif self.phase == "approach":
             # Cross over laterally well behind the boxes: sideways stepping drifts forward, and
             # a drift at the standoff's depth walks into them.
-            lateral = self._local(standoff - pelvis)[1]
+            lateral = self._frame.to_local(standoff - pelvis)[1]
             if abs(lateral) > self.config.transit_lateral_tolerance:
-                goal = standoff - self._world(np.array([self.config.transit_backoff, 0.0]))
+                backoff = np.array([self.config.transit_backoff, 0.0])
+                goal = standoff - self._frame.to_world(backoff)
         return ProbeTarget(standoff, goal, leg if kick else None, target if kick else None, box,
                            self.phase)
 

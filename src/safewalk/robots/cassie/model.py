@@ -12,7 +12,7 @@ import pathlib
 import mujoco
 import mujoco_menagerie
 
-ROBOT_NAME = "agility_cassie"
+from safewalk.robots.cassie.constants import MENAGERIE_NAME
 
 
 class ModelNotFoundError(RuntimeError):
@@ -30,20 +30,20 @@ def cassie_dir() -> pathlib.Path:
             says what to set.
     """
     try:
-        path = pathlib.Path(mujoco_menagerie.get(ROBOT_NAME).path())
+        path = pathlib.Path(mujoco_menagerie.get(MENAGERIE_NAME).path())
     except Exception as exc:  # the package raises several error types (download, checksum, root)
         raise ModelNotFoundError(
             f"cannot load the Cassie model ({exc}). Either set MENAGERIE_ROOT to a folder that "
-            f"holds '{ROBOT_NAME}/' (for example MENAGERIE_ROOT=../shared/menagerie), or allow "
-            "mujoco_menagerie to download and cache it (needs network on first use)."
+            f"holds '{MENAGERIE_NAME}/' (for example MENAGERIE_ROOT=../shared/menagerie), or "
+            "allow mujoco_menagerie to download and cache it (needs network on first use)."
         ) from exc
     if not (path / "scene.xml").is_file():
         raise ModelNotFoundError(
-            f"{path} has no scene.xml; set MENAGERIE_ROOT to a folder holding '{ROBOT_NAME}/'."
+            f"{path} has no scene.xml; set MENAGERIE_ROOT to a folder holding '{MENAGERIE_NAME}/'."
         )
     return path
 
 
 def cassie_scene_spec() -> mujoco.MjSpec:
-    """The Menagerie Cassie scene (robot, floor, light) as an editable ``MjSpec``."""
+    """The unmodified Menagerie Cassie scene (robot, floor, light) as an editable ``MjSpec``."""
     return mujoco.MjSpec.from_file(str(cassie_dir() / "scene.xml"))

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from safewalk.config import NavigationConfig
+from safewalk.geometry import HeadingFrame
 
 
 class Navigator:
@@ -53,7 +54,7 @@ class Navigator:
         distance = float(np.linalg.norm(self.goal - self.start))
         self.duration = max(1.5 * distance / self.config.ref_speed, 1e-6)
 
-    def velocity_toward(self, t: float, position: np.ndarray, heading: float,
+    def velocity_toward(self, t: float, position: np.ndarray, frame: HeadingFrame,
                         target: np.ndarray) -> np.ndarray:
         """Velocity to stop at a point target, with the limits of :meth:`desired_velocity`.
 
@@ -64,11 +65,11 @@ class Navigator:
         error = np.asarray(target) - position
         distance = float(np.linalg.norm(error))
         if distance < 1e-9:
-            return self.limit(t, np.zeros(2), heading)
+            return self.limit(t, np.zeros(2), frame)
         speed = min(self.config.kp * distance, math.sqrt(self.config.accel_max * distance))
-        return self.limit(t, error * (speed / distance), heading)
+        return self.limit(t, error * (speed / distance), frame)
 
-    def desired_velocity(self, t: float, position: np.ndarray, heading: float) -> np.ndarray:
+    def desired_velocity(self, t: float, position: np.ndarray, frame: HeadingFrame) -> np.ndarray:
         """v^{R,d} = K_p (p^{R,d}(t) − p), limited per axis and in rate, heading frame [m/s].
 
         The rate limit (``accel_max``) makes the call stateful: call it once per planner tick
@@ -77,24 +78,23 @@ class Navigator:
         Args:
             t: Time [s].
             position: Measured pelvis x, y [m].
-            heading: Robot heading [rad] defining the sagittal (x) and lateral (y) axes.
+            frame: The robot's heading frame, defining the sagittal (x) and lateral (y) axes.
 
         Returns:
             Desired velocity in the heading frame (sagittal, lateral) [m/s].
         """
-        return self.limit(t, self.config.kp * (self.reference(t) - position), heading)
+        return self.limit(t, self.config.kp * (self.reference(t) - position), frame)
 
-    def limit(self, t: float, v_world: np.ndarray, heading: float) -> np.ndarray:
+    def limit(self, t: float, v_world: np.ndarray, frame: HeadingFrame) -> np.ndarray:
         """Heading-frame velocity with per-axis speed limits and the acceleration limit.
 
         Scalar arithmetic: this runs at the planner rate, where numpy's per-call overhead on
         2-vectors costs more than the math.
         """
         cfg = self.config
-        c, s = math.cos(heading), math.sin(heading)
-        vx, vy = float(v_world[0]), float(v_world[1])
-        sagittal = min(max(c * vx + s * vy, -cfg.backward_speed_max), cfg.speed_max)
-        lateral = min(max(-s * vx + c * vy, -cfg.lateral_speed_max), cfg.lateral_speed_max)
+        sagittal, lateral = frame.clip_local(float(v_world[0]), float(v_world[1]),
+                                             cfg.backward_speed_max, cfg.speed_max,
+                                             cfg.lateral_speed_max)
         # The robot starts at rest: the first command is ramped from zero too.
         elapsed = 0.0 if self._command_time is None else max(t - self._command_time, 0.0)
         max_change = cfg.accel_max * elapsed

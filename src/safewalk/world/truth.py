@@ -1,20 +1,31 @@
-"""Ground-truth contact forces and friction coefficients from MuJoCo, for metrics and tests.
+"""Ground truth from MuJoCo for metrics and tests: contact forces, friction, body clearance.
 
-The controller never imports this module (DESIGN.md 1 and 3.6): it reads MuJoCo's contact
-list, which a real robot does not have. Its job is to check the controller's estimates (the
-interaction force f̂ against the true foot–box force) and the scene (that the box–floor
-contact really has the scenario's μ and the feet keep theirs).
+The controller never imports this module: it reads MuJoCo's contact list and collision
+geometry, which a real robot does not have (a test guards that, ``tests/test_layers.py``). Its
+jobs: check the controller's estimates (the interaction force f̂ against the true foot–box
+force), the scene (that the box–floor contact really has the scenario's μ and the feet keep
+theirs), and the safety margin (how close the robot's legs really came to each box).
 
-MuJoCo's convention (checked in ``tests/test_boxes.py`` by a box resting on the floor, whose
-floor force must be ``+m g`` up): for contact ``i``, ``mj_contactForce`` returns
-``f_c = [f_n, f_t1, f_t2, τ…]`` in the contact frame, whose rows are the unit vectors
-``frame = [n; t1; t2]`` in world coordinates, with the normal ``n`` pointing from ``geom1``
-to ``geom2``. A positive (repulsive) ``f_n`` pushes ``geom2`` along ``+n``, so the force that
-``geom1`` exerts on ``geom2`` is, in the world frame, ``f_w = frameᵀ f_c[:3]``, and ``geom2``
-exerts ``−f_w`` on ``geom1``.
+Contact forces. MuJoCo's convention (checked in ``tests/test_boxes.py`` by a box resting on the
+floor, whose floor force must be ``+m g`` up): for contact ``i``, ``mj_contactForce`` returns
+``f_c = [f_n, f_t1, f_t2, τ…]`` in the contact frame, whose rows are the unit vectors ``frame =
+[n; t1; t2]`` in world coordinates, with the normal ``n`` pointing from ``geom1`` to ``geom2``.
+A positive (repulsive) ``f_n`` pushes ``geom2`` along ``+n``, so the force that ``geom1`` exerts
+on ``geom2`` is, in the world frame, ``f_w = frameᵀ f_c[:3]``, and ``geom2`` exerts ``−f_w`` on
+``geom1``.
 
 Read forces after a completed ``mj_step`` (or ``mj_forward``): after ``mj_step1`` alone the
-constraint forces are stale (DESIGN.md 4d).
+constraint forces are stale.
+
+Clearance. The CBFs act on one point, the horizontal pelvis position φ. For ``h ≥ 0`` to mean
+that no part of the robot touches a box, the margin ζ must cover how far the robot's geometry
+reaches from φ at box height (legs and feet). The gap between that geometry and a box's
+circumscribed cylinder comes from MuJoCo's collision geometry: the margin study (``safewalk
+margin``) sizes ζ with it and the runner reports it. Cassie's leg collision geoms are capsules
+(shin, tarsus, foot). A capsule is the set of points within radius ρ of a segment [a, b]. Its
+part that can touch a box of height H is the part of the segment with z ≤ H + ρ; the gap to a
+vertical cylinder is the horizontal distance from the cylinder's axis to that clipped segment,
+less ρ and the cylinder's radius.
 """
 
 from __future__ import annotations
@@ -28,8 +39,11 @@ from numpy.typing import NDArray
 __all__ = [
     "box_floor_friction_coefficients",
     "box_geoms",
+    "capsule_geoms",
+    "capsule_segments",
     "contact_forces_on",
     "contact_friction_coefficients",
+    "disk_clearance",
     "floor_box_forces",
     "foot_box_forces",
     "foot_floor_friction_coefficients",
@@ -253,3 +267,67 @@ def foot_floor_friction_coefficients(
     """
     floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
     return contact_friction_coefficients(model, data, foot_geoms, [floor])
+
+
+def capsule_geoms(model: mujoco.MjModel, geoms: Sequence[int]) -> NDArray[np.intp]:
+    """The capsule collision geoms among ``geoms`` (those with a contype or conaffinity bit)."""
+    out = [g for g in geoms
+           if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+           and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    return np.array(out, dtype=np.intp)
+
+
+def capsule_segments(model: mujoco.MjModel, data: mujoco.MjData,
+                     geoms: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                       NDArray[np.float64]]:
+    """World end points and radii of capsule geoms.
+
+    Returns:
+        ``(a, b, radius)``: end points (n, 3) [m] and radii (n,) [m]; a capsule's segment runs
+        along its local z axis over ± its half-length.
+    """
+    centres = data.geom_xpos[geoms]
+    axes = data.geom_xmat[geoms].reshape(-1, 3, 3)[:, :, 2]
+    half = model.geom_size[geoms, 1][:, None]
+    return centres - half * axes, centres + half * axes, model.geom_size[geoms, 0].copy()
+
+
+def disk_clearance(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np.intp],
+                   centre_xy: NDArray[np.float64], radius: float, height: float) -> float:
+    """Horizontal gap between the robot's low geometry and a vertical disk (cylinder) [m].
+
+    The cylinder of ``radius`` about ``centre_xy`` up to ``height`` circumscribes a box; a
+    negative value means some capsule reaches into it (it may touch the box).
+
+    Args:
+        model: Compiled model.
+        data: Data after a forward pass.
+        geoms: Capsule geoms (``capsule_geoms``).
+        centre_xy: Cylinder axis x, y [m].
+        radius: Cylinder radius r [m].
+        height: Cylinder height [m].
+
+    Returns:
+        min over capsules of (horizontal distance from the axis to the part of the segment
+        with z ≤ height + ρ) − ρ − r [m]; +inf when no geometry is that low.
+    """
+    a, b, rho = capsule_segments(model, data, geoms)
+    top = height + rho
+    za, zb = a[:, 2], b[:, 2]
+    low = np.minimum(za, zb) <= top
+    if not np.any(low):
+        return float("inf")
+    a, b, za, zb, rho, top = a[low], b[low], za[low], zb[low], rho[low], top[low]
+    # Clip each segment to z <= top: move the high end down to the crossing.
+    dz = np.where(np.abs(za - zb) > 1e-12, za - zb, 1.0)
+    a_c = np.where((za > top)[:, None], a + (b - a) * ((za - top) / dz)[:, None], a)
+    b_c = np.where((zb > top)[:, None], b + (a - b) * ((zb - top) / -dz)[:, None], b)
+    # Horizontal point-to-segment distance from the axis.
+    p, q = a_c[:, :2], b_c[:, :2]
+    d = q - p
+    length_sq = np.einsum("ij,ij->i", d, d)
+    s = np.clip(np.einsum("ij,ij->i", np.asarray(centre_xy)[None, :2] - p, d)
+                / np.where(length_sq > 1e-12, length_sq, 1.0), 0.0, 1.0)
+    closest = p + s[:, None] * d
+    gap = np.hypot(closest[:, 0] - centre_xy[0], closest[:, 1] - centre_xy[1]) - rho - radius
+    return float(gap.min())

@@ -1,10 +1,13 @@
-"""Cassie kinematics against finite differences, and the projection IK on the real model."""
+"""CassieBiped: Jacobians against finite differences, loop rows, the projection IK on the real
+model, the rigid leg map; and the registry entry."""
 
 import mujoco
 import numpy as np
 import pytest
 
-from safewalk.robot.kinematics import CassieKinematics, quat_error, yaw_quat
+from safewalk.geometry import quat_error, yaw_quat
+from safewalk.robots import ROBOTS
+from safewalk.robots.cassie import CassieBiped
 from safewalk.wbc.projection import nullspace_basis, projected_ik
 from safewalk.world.scene import build_scene
 
@@ -13,9 +16,9 @@ from safewalk.world.scene import build_scene
 def setup():
     scene = build_scene()
     model = scene.model
-    kin = CassieKinematics(model, scene.index)
+    kin = CassieBiped(model)
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, scene.index.home_key)
+    mujoco.mj_resetDataKeyframe(model, data, scene.layout.home_key)
     rng = np.random.default_rng(3)
     # A generic pose near home: perturb the leg joints a little.
     dq = np.zeros(model.nv)
@@ -66,10 +69,10 @@ def test_loop_rows_are_the_connect_jacobian(setup):
     model = scene.model
     # The loops must be closed for the plantar row to be redundant: use the home pose.
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, scene.index.home_key)
+    mujoco.mj_resetDataKeyframe(model, data, scene.layout.home_key)
     mujoco.mj_forward(model, data)
     kin.update(data)
-    loop = kin.loop_jac.copy()
+    loop = kin.holonomic_rows.copy()
     residual = _loop_residual(model, data, kin)
     assert np.linalg.matrix_rank(loop) == 10
     eps = 1e-7
@@ -93,9 +96,9 @@ def test_loop_rows_are_the_connect_jacobian(setup):
 def test_ik_reaches_swing_target_and_keeps_loops_closed():
     scene = build_scene()
     model = scene.model
-    kin = CassieKinematics(model, scene.index)
+    kin = CassieBiped(model)
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, scene.index.home_key)
+    mujoco.mj_resetDataKeyframe(model, data, scene.layout.home_key)
     mujoco.mj_forward(model, data)
     kin.update(data)
     stance, swing = 1, 0
@@ -108,8 +111,8 @@ def test_ik_reaches_swing_target_and_keeps_loops_closed():
         task = np.vstack((kin.pelvis_jac_pos, kin.pelvis_jac_rot, kin.foot_jac_pos[swing]))
         err = np.concatenate((np.zeros(3), quat_error(pelvis_q, data.qpos[3:7]),
                               target - kin.foot_pos[swing]))
-        constraints = np.vstack((kin.loop_jac, kin.spring_jac,
-                                 kin.foot_contact_rows(stance, False)))
+        constraints = np.vstack((kin.holonomic_rows, kin.frozen_rows,
+                                 kin.contact_rows(stance)))
         sol = projected_ik(task, nullspace_basis(constraints), err, np.zeros(len(err)))
         mujoco.mj_integratePos(model, data.qpos, sol.dq, 1.0)
         mujoco.mj_kinematics(model, data)
@@ -119,7 +122,7 @@ def test_ik_reaches_swing_target_and_keeps_loops_closed():
     assert np.linalg.norm(kin.foot_pos[stance] - stance_foot) < 1e-3
     # Loop closures stay closed to second order in the (0.14 m) motion.
     assert np.abs(_loop_residual(model, data, kin)).max() < loops0 + 1e-3
-    springs = data.qpos[np.concatenate([leg.spring_qpos for leg in scene.index.legs])]
+    springs = data.qpos[np.concatenate([leg.spring_qpos for leg in kin.index.legs])]
     np.testing.assert_allclose(springs, 0.0, atol=1e-3)
 
 
@@ -132,4 +135,23 @@ def test_rigid_leg_map_is_close_to_knee_plus_tarsus_constant(setup):
     _, kin, _ = setup
     knees = np.linspace(-2.0, -0.9, 12)
     total = np.degrees(knees + np.array([kin.rigid_map(k) for k in knees]))
-    assert np.all((total > 11.0) & (total < 13.5))  # DESIGN.md 2: tarsus + knee ≈ 11.4–12.9°
+    assert np.all((total > 11.0) & (total < 13.5))  # tarsus + knee ≈ 11.4–12.9° (measured)
+
+
+def test_the_registry_holds_cassie_and_its_layout_matches_the_biped():
+    assert set(ROBOTS) == {"cassie"}
+    scene = build_scene()
+    layout = ROBOTS["cassie"].layout(scene.model)
+    biped = scene.biped()
+    assert layout.robot_nv == biped.robot_nv == scene.model.nv == 32
+    assert biped.nu == 10 and biped.mass == pytest.approx(33.3, abs=0.1)
+    assert len(layout.foot_geoms) == 2 and set(layout.foot_geoms) <= set(layout.robot_geoms)
+    assert biped.holonomic_rows.shape == (10, scene.model.nv)
+    assert biped.frozen_rows.shape == (4, scene.model.nv)
+    # Line feet: 5 IK contact rows, the roll row on top in the feed-forward; the passive toe.
+    assert biped.contact_rows(0).shape == (5, scene.model.nv)
+    assert biped.contact_rows(0, full=True).shape == (6, scene.model.nv)
+    assert biped.feedforward_extra_rows(0).shape == (1, scene.model.nv)
+    assert biped.passive_motors(1).sum() == 1 and biped.passive_motors(1)[9]
+    assert not biped.passive_motors(None).any()
+    assert [biped.leg_motors(leg) for leg in (0, 1)] == [slice(0, 5), slice(5, 10)]

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from safewalk.analysis.contact import (
+from safewalk.world.truth import (
     box_floor_friction_coefficients,
     box_geoms,
     contact_forces_on,

@@ -1,4 +1,4 @@
-"""The disturbance observer in the walking controller: config, step law, a short MuJoCo run."""
+"""The H-LIP stepping law with its observers and speed gain: config, law, a short MuJoCo run."""
 
 import dataclasses
 import math
@@ -6,13 +6,15 @@ import math
 import numpy as np
 import pytest
 
+from safewalk.biped import LEFT, RIGHT
 from safewalk.config import ControllerConfig, DobConfig
-from safewalk.controller import LEFT, RIGHT, WalkingController
 from safewalk.gait import dob
 from safewalk.gait.dob import StateDob, VelocityDob
+from safewalk.gait.hlip import lip_flow, p1_orbit, p2_orbit
+from safewalk.gait.stepping import Preimpact, SteppingLaw
+from safewalk.geometry import HeadingFrame
 from safewalk.runner import Episode, run_episode
 from safewalk.scenario import ScenarioError, load_scenario
-from safewalk.world.scene import build_scene
 
 # --- config -------------------------------------------------------------------------------------
 
@@ -77,24 +79,18 @@ class FixedCorrection:
         pass
 
 
-@pytest.fixture(scope="module")
-def scene():
-    return build_scene()
+def make_law(config=None, dob=None):
+    return SteppingLaw((config or ControllerConfig()).hlip, dob)
 
 
-def make_controller(scene, config=None, dob_on=False):
-    return WalkingController(scene, config or ControllerConfig(), np.array([3.0, 0.0]),
-                             dob=dob_on)
-
-
-def plain_law(ctrl, x_pre, vel_x, vel_y, swing):
-    """The H-LIP law and clamps written out from the model (no observer)."""
-    hc, model, k = ctrl.config.hlip, ctrl.hlip, ctrl.gain
-    x_star = vel_x * ctrl._p1_unit
-    side = 0 if swing == LEFT else 1
-    x_lat = vel_y * ctrl._p2_velocity[side] + hc.step_width * ctrl._p2_width[side]
-    u_lat = vel_y * model.step_period + (hc.step_width if swing == LEFT else -hc.step_width)
-    step_x = vel_x * model.step_period + k @ (np.array(x_pre[:2]) - x_star)
+def plain_law(law, x_pre, vel_x, vel_y, swing):
+    """The H-LIP law and clamps written out from the orbits (no observer, no speed gain)."""
+    hc, model, k = law.config, law.model, law.gain
+    x_star, u_star = p1_orbit(model, vel_x)
+    x_a, x_b, u_a, u_b = p2_orbit(model, vel_y, hc.step_width)
+    # The left swing (right stance) follows x_a with u_a; the right swing x_b with u_b.
+    x_lat, u_lat = (x_a, u_a) if swing == LEFT else (x_b, u_b)
+    step_x = u_star + k @ (np.array(x_pre[:2]) - x_star)
     step_y = u_lat + k @ (np.array(x_pre[2:]) - x_lat)
     lo, hi = (hc.step_y_min, hc.step_y_max) if swing == LEFT else (-hc.step_y_max, -hc.step_y_min)
     return float(np.clip(step_x, -hc.step_x_max, hc.step_x_max)), float(np.clip(step_y, lo, hi))
@@ -104,49 +100,86 @@ CASES = [((0.05, 0.3, 0.12, 0.25), 0.3, 0.0, LEFT), ((0.0, 0.0, -0.13, -0.3), 0.
          ((0.4, 2.0, 0.5, 1.5), 0.5, 0.2, LEFT), ((-0.1, -0.4, -0.2, -1.0), -0.2, -0.2, RIGHT)]
 
 
+def plan(law, x_pre, vel_x, vel_y, swing):
+    step = law.plan(Preimpact(*x_pre), np.array([vel_x, vel_y]), swing)
+    return step.x, step.y
+
+
 @pytest.mark.parametrize(("x_pre", "vel_x", "vel_y", "swing"), CASES)
-def test_without_dob_the_step_law_is_the_plain_hlip_law(scene, x_pre, vel_x, vel_y, swing):
-    for ctrl in (make_controller(scene),
-                 make_controller(scene, ControllerConfig(dob=DobConfig(kind="off")), True)):
-        assert ctrl.observers is None
-        got = ctrl._step_lengths(x_pre, vel_x, vel_y, swing)
-        np.testing.assert_allclose(got, plain_law(ctrl, x_pre, vel_x, vel_y, swing), atol=1e-12)
-        assert np.all(ctrl.dob_correction == 0.0)
+def test_without_dob_the_step_law_is_the_plain_hlip_law(x_pre, vel_x, vel_y, swing):
+    for law in (make_law(), make_law(dob=DobConfig(kind="off"))):
+        assert law.observers is None and law.dob is None
+        got = law.plan(Preimpact(*x_pre), np.array([vel_x, vel_y]), swing)
+        np.testing.assert_allclose((got.x, got.y), plain_law(law, x_pre, vel_x, vel_y, swing),
+                                   atol=1e-12)
+        assert got.correction == (0.0, 0.0)
+        assert law.dob_estimate is None
 
 
-def test_only_the_dob_method_builds_observers(scene):
-    assert make_controller(scene).observers is None  # kind "state" by default, but not asked
-    sagittal, lateral = make_controller(scene, dob_on=True).observers
+def test_only_a_given_observer_config_builds_observers():
+    assert make_law().observers is None
+    sagittal, lateral = make_law(dob=DobConfig()).observers
     assert isinstance(sagittal, StateDob) and isinstance(lateral, StateDob)
     assert sagittal is not lateral
-    paper = make_controller(scene, ControllerConfig(dob=DobConfig(kind="paper")), True)
+    paper = make_law(dob=DobConfig(kind="paper"))
     assert all(isinstance(o, VelocityDob) for o in paper.observers)
 
 
 @pytest.mark.parametrize(("x_pre", "vel_x", "vel_y", "swing"), CASES)
-def test_a_fresh_observer_changes_nothing(scene, x_pre, vel_x, vel_y, swing):
-    ctrl = make_controller(scene, dob_on=True)
-    plain = make_controller(scene)
-    assert ctrl._step_lengths(x_pre, vel_x, vel_y, swing) == plain._step_lengths(
-        x_pre, vel_x, vel_y, swing)
+def test_a_fresh_observer_changes_nothing(x_pre, vel_x, vel_y, swing):
+    assert plan(make_law(dob=DobConfig()), x_pre, vel_x, vel_y, swing) == plan(
+        make_law(), x_pre, vel_x, vel_y, swing)
 
 
-def test_correction_is_added_before_the_clamps(scene):
-    ctrl = make_controller(scene, dob_on=True)
-    hc = ctrl.config.hlip
+def test_correction_is_added_before_the_clamps():
+    law = make_law(dob=DobConfig())
+    hc = law.config
     x_pre, vel_x = (0.05, 0.3, 0.12, 0.25), 0.3
-    plain = plain_law(ctrl, x_pre, vel_x, 0.0, LEFT)
+    plain = plain_law(law, x_pre, vel_x, 0.0, LEFT)
     assert hc.step_y_min < plain[1] < hc.step_y_max - 0.03
-    ctrl.observers = (FixedCorrection(0.02), FixedCorrection(0.03))
-    np.testing.assert_allclose(ctrl._step_lengths(x_pre, vel_x, 0.0, LEFT),
-                               (plain[0] + 0.02, plain[1] + 0.03), atol=1e-12)
-    np.testing.assert_array_equal(ctrl.dob_correction, (0.02, 0.03))
+    law.observers = (FixedCorrection(0.02), FixedCorrection(0.03))
+    step = law.plan(Preimpact(*x_pre), np.array([vel_x, 0.0]), LEFT)
+    np.testing.assert_allclose((step.x, step.y), (plain[0] + 0.02, plain[1] + 0.03), atol=1e-12)
+    assert step.correction == (0.02, 0.03)
     # Large corrections saturate at the step limits, whichever way they point.
-    ctrl.observers = (FixedCorrection(5.0), FixedCorrection(-5.0))
-    assert ctrl._step_lengths(x_pre, vel_x, 0.0, LEFT) == (hc.step_x_max, hc.step_y_min)
-    assert ctrl._step_lengths(x_pre, vel_x, 0.0, RIGHT)[1] == -hc.step_y_max
-    ctrl.observers = (FixedCorrection(-5.0), FixedCorrection(5.0))
-    assert ctrl._step_lengths(x_pre, vel_x, 0.0, RIGHT) == (-hc.step_x_max, -hc.step_y_min)
+    law.observers = (FixedCorrection(5.0), FixedCorrection(-5.0))
+    assert plan(law, x_pre, vel_x, 0.0, LEFT) == (hc.step_x_max, hc.step_y_min)
+    assert plan(law, x_pre, vel_x, 0.0, RIGHT)[1] == -hc.step_y_max
+    law.observers = (FixedCorrection(-5.0), FixedCorrection(5.0))
+    assert plan(law, x_pre, vel_x, 0.0, RIGHT) == (-hc.step_x_max, -hc.step_y_min)
+
+
+def test_preimpact_is_the_lip_flow_to_the_end_of_the_step():
+    law = make_law()
+    frame = HeadingFrame.from_yaw(0.4)
+    com, vel, pivot = np.array([0.3, 0.2, 0.85]), np.array([0.4, -0.1, 0.0]), np.array([0.1, 0.3])
+    p_x, p_y = frame.local(*(com[:2] - pivot))
+    v_x, v_y = frame.local(*vel[:2])
+    for step_time in (0.0, 0.2, law.model.t_ssp, 0.5):
+        got = law.preimpact(frame, com, vel, pivot, step_time)
+        left = max(law.model.t_ssp - step_time, 0.0)
+        np.testing.assert_allclose(got[0:2], lip_flow(p_x, v_x, left, law.model.lam), atol=1e-12)
+        np.testing.assert_allclose(got[2:4], lip_flow(p_y, v_y, left, law.model.lam), atol=1e-12)
+
+
+def test_speed_gain_adapts_toward_the_commanded_speed_and_stays_clamped():
+    law = make_law()
+    frame = HeadingFrame.from_yaw(0.0)
+    x_pre = Preimpact(0.0, 0.0, 0.0, 0.0)
+    hc = law.config
+    # Steps of 0.35 s that realise half the commanded 0.4 m/s: the gain grows by r·0.5 a step.
+    t, com = 0.0, np.zeros(2)
+    law.start_step(t, com.copy())
+    gains = []
+    for _ in range(6):
+        t += 0.35
+        com = com + np.array([0.2 * 0.35, 0.0])
+        law.touchdown(t, frame, x_pre, np.array([0.07, 0.27]), com.copy(), np.array([0.4, 0.0]))
+        law.start_step(t, com.copy())
+        gains.append(float(law.speed_gain[0]))
+    np.testing.assert_allclose(gains[:2], [hc.speed_gain_rate * 0.5, 2 * hc.speed_gain_rate * 0.5])
+    assert gains[-1] == hc.speed_gain_max
+    assert law.speed_gain[1] == 0.0  # lateral rate 0 by default, command 0
 
 
 # --- closed loop --------------------------------------------------------------------------------
@@ -191,26 +224,32 @@ def test_cbf_dob_walks_and_logs_the_observer(tmp_path):
 
 
 @pytest.mark.parametrize("step_input", ["measured", "commanded"])
-def test_observers_get_each_touchdown_with_the_previous_step(step_input):
+def test_observers_get_each_touchdown_with_the_previous_step(step_input, monkeypatch):
     scenario = load_scenario("flat", ["duration_s=2.5",
                                       f"controller.dob.step_input='{step_input}'"])
     episode = Episode(scenario, method="cbf-dob")
-    ctrl = episode.controller
-    ctrl.observers = tuple(Recorder(o) for o in ctrl.observers)
-    realised, commanded = [], []
-    switch = ctrl._switch_stance
+    law = episode.controller.stepping
+    law.observers = tuple(Recorder(o) for o in law.observers)
+    realised, commanded, last_plan = [], [], [None]
+    plan_step, touchdown = law.plan, law.touchdown
 
-    def record(data, com_vel):
-        commanded.append(ctrl._step_command.copy())  # the last command of the ending swing
-        switch(data, com_vel)
-        realised.append(ctrl.gait.last_step.copy())
+    def recording_plan(*args):
+        last_plan[0] = plan_step(*args)
+        return last_plan[0]
 
-    ctrl._switch_stance = record
+    def recording_touchdown(t, frame, x_pre, realised_step, com_xy, command):
+        # The last command of the ending swing, and the step realised by its landing.
+        commanded.append((last_plan[0].x, last_plan[0].y))
+        realised.append(np.array(realised_step))
+        touchdown(t, frame, x_pre, realised_step, com_xy, command)
+
+    monkeypatch.setattr(law, "plan", recording_plan)
+    monkeypatch.setattr(law, "touchdown", recording_touchdown)
     summary = episode.run()
     assert summary["dob"]["step_input"] == step_input
     steps = realised if step_input == "measured" else commanded
     assert not np.allclose(realised, commanded, atol=1e-3)  # the two inputs differ
-    for plane, recorder in enumerate(ctrl.observers):
+    for plane, recorder in enumerate(law.observers):
         assert len(recorder.calls) == len(steps) >= 4
         applied = [step for _, step in recorder.calls]
         # Touchdown k pairs the state x_k with the step u_{k−1} of the touchdown before.

@@ -1,0 +1,185 @@
+"""Where to walk: probing first (if any), then the goal, through the CBF safety planner (if any).
+
+The behaviour stage turns the task into a velocity command for the stepping law, every control
+tick, in the heading frame:
+
+* **probe** (the safety methods, with boxes): walk to a standoff in front of each box and kick
+  it (``safewalk.behaviour.probe``); the kick reaches the gait as a `KickRequest`.
+* **goal**: the navigator's spline reference and P law toward the goal
+  (``safewalk.behaviour.navigation``).
+* **safety**: once probing is over, the CBF safety planner (``safewalk.safety.planner``, at its
+  own rate, its command held in between) filters the goal reference, its barriers ordered by
+  the estimated masses; the navigator's speed and rate limits still apply to its command.
+
+MuJoCo-free: the boxes come from a ``perceive`` callable, the barrier order from the caller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from safewalk.behaviour.navigation import Navigator
+from safewalk.behaviour.probe import ProbePlanner, ProbeTarget
+from safewalk.config import NavigationConfig, ProbeConfig
+from safewalk.faults import require_finite
+from safewalk.gait.scheduler import KickRequest
+from safewalk.geometry import HeadingFrame
+from safewalk.percepts import BoxView
+from safewalk.safety.planner import PlannerStep, SafetyPlanner
+
+Perceive = Callable[[], BoxView]
+"""Perceives the boxes now (each call is one observation, noise included)."""
+
+
+class VelocityCommand(NamedTuple):
+    """The behaviour's output of one control tick.
+
+    Attributes:
+        velocity: Desired velocity, heading frame (sagittal, lateral) (2,) [m/s].
+        source: ``"goal"``, ``"probe"`` or ``"safety"``.
+        safety: The safety planner's latest record (held between its ticks), or None.
+        probe: The probe's target this tick, or None when the probe did not run.
+        boxes: The boxes the probe perceived this tick, or None.
+        kick: The kick the next swing should make, or None.
+    """
+
+    velocity: NDArray[np.float64]
+    source: str
+    safety: PlannerStep | None
+    probe: ProbeTarget | None
+    boxes: BoxView | None
+    kick: KickRequest | None
+
+
+REST = VelocityCommand(np.zeros(2), "goal", None, None, None, None)
+"""The command before the first walking tick: stand still."""
+
+
+class Behaviour:
+    """Probing, goal navigation and the safety planner, scheduled into one command per tick.
+
+    Args:
+        goal: Goal x, y [m].
+        frame: The heading frame.
+        navigator_config: Goal navigation gains and limits (``Navigator``).
+        probe: The probing state machine, or None.
+        probe_config: Probing parameters (the kick's reach and height), with ``probe``.
+        safety: The CBF safety planner, or None.
+        safety_every: Control ticks per safety-planner tick.
+        n_boxes: Number of boxes.
+        priority: The barrier order, highest priority first (the estimated masses'), asked
+            at each safety-planner tick; None: the boxes' index order.
+    """
+
+    def __init__(self, goal: NDArray[np.float64], frame: HeadingFrame,
+                 navigator_config: NavigationConfig, probe: ProbePlanner | None,
+                 probe_config: ProbeConfig, safety: SafetyPlanner | None, safety_every: int,
+                 n_boxes: int, priority: Callable[[], Sequence[int]] | None = None) -> None:
+        self.goal = np.asarray(goal, float)
+        self.frame = frame
+        self._navigator_config = navigator_config
+        self.navigator: Navigator | None = None
+        self.probe = probe
+        self._probe_config = probe_config
+        self.safety = safety
+        self._safety_every = safety_every
+        self._n_boxes = n_boxes
+        self._priority = priority
+        self._safety_active = False
+        self._safety_ticks = 0
+        self._safety_step: PlannerStep | None = None
+        self._steps_seen = 0
+        self._last = REST
+        self.probe_done_time: float | None = None
+
+    @property
+    def probing(self) -> bool:
+        """Whether probing is under way (it is over, or there is none, otherwise)."""
+        return self.probe is not None and not self.probe.done
+
+    def reset(self, start_time: float, pelvis: NDArray[np.float64]) -> None:
+        """The goal reference leaves the pelvis position at ``start_time`` [s]."""
+        self.navigator = Navigator(np.array(pelvis, float), self.goal, self._navigator_config,
+                                   start_time=start_time)
+        self._last = REST
+
+    def kick_finished(self) -> None:
+        """The kicking swing landed."""
+        if self.probe is not None:
+            self.probe.kick_finished()
+
+    def command(self, t: float, pelvis: NDArray[np.float64], step_count: int,
+                perceive: Perceive) -> VelocityCommand:
+        """This tick's command.
+
+        Args:
+            t: Time [s].
+            pelvis: Pelvis x, y [m].
+            step_count: Steps completed so far (the probe counts steps at a standoff).
+            perceive: Perceives the boxes (called only when a stage needs them).
+
+        Returns:
+            The command.
+
+        Raises:
+            ControlFault: The safety planner's command is not finite (layer ``safety``).
+        """
+        if self.probe is None or self.probe.done:
+            command = self._toward_goal(t, pelvis, perceive)
+        else:
+            command = self._probing(t, pelvis, step_count, perceive)
+        self._last = command
+        return command
+
+    def _toward_goal(self, t: float, pelvis: NDArray[np.float64], perceive: Perceive,
+                     probe: ProbeTarget | None = None,
+                     boxes: BoxView | None = None) -> VelocityCommand:
+        if self.safety is not None:
+            velocity = self._safe_velocity(t, pelvis, perceive)
+            return VelocityCommand(velocity, "safety", self._safety_step, probe, boxes, None)
+        velocity = self.navigator.desired_velocity(t, pelvis, self.frame)
+        return VelocityCommand(velocity, "goal", None, probe, boxes, None)
+
+    def _probing(self, t: float, pelvis: NDArray[np.float64], step_count: int,
+                 perceive: Perceive) -> VelocityCommand:
+        boxes = perceive()
+        stepped = step_count != self._steps_seen
+        self._steps_seen = step_count
+        target = self.probe.update(pelvis, boxes.positions, boxes.half_depths, stepped)
+        if target.phase == "done":
+            self.probe_done_time = t
+            self.navigator.restart(t, pelvis)
+            return self._toward_goal(t, pelvis, perceive, target, boxes)
+        velocity = self.navigator.velocity_toward(t, pelvis, self.frame, target.goal)
+        kick = None
+        if target.kick_leg is not None:
+            cfg = self._probe_config
+            cap = cfg.max_reach * (1.0 + cfg.repoke_reach_gain * self.probe.poke_count(target.box))
+            kick = KickRequest(target.kick_leg, target.kick_target, cap, cfg.kick_apex_height)
+        return VelocityCommand(velocity, "probe", self._safety_step, target, boxes, kick)
+
+    def _safe_velocity(self, t: float, pelvis: NDArray[np.float64],
+                       perceive: Perceive) -> NDArray[np.float64]:
+        """Heading-frame velocity command from the CBF safety planner (at its own rate).
+
+        The planner starts at the pelvis with the last command as its velocity; between its
+        ticks its last command is held. The command passes through the navigator's speed and
+        rate limits like any other.
+        """
+        safety = self.safety
+        if not self._safety_active:
+            self._safety_active = True
+            self._safety_ticks = 0
+            safety.reset(pelvis, self.frame.to_world(self._last.velocity))
+        if self._safety_ticks % self._safety_every == 0:
+            boxes = perceive()
+            order = self._priority() if self._priority is not None else range(self._n_boxes)
+            self._safety_step = safety.step(self.navigator.reference(t), pelvis,
+                                            boxes.positions, boxes.velocities, order)
+            require_finite("safety", "planner command [m/s]", self._safety_step.command)
+        self._safety_ticks += 1
+        return self.navigator.limit(t, self._safety_step.command, self.frame)

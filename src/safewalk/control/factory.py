@@ -1,0 +1,110 @@
+"""Building a walking controller for a scenario and a method: the one place stages are wired.
+
+A method (``safewalk.methods``) says which layers to compose; the scenario gives their
+parameters (``[controller]``), the start, the goal and the boxes. Only what a real robot could
+know reaches the controller: the boxes' perceived pose, twist and size, and their declared μ.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from safewalk.behaviour.command import Behaviour
+from safewalk.behaviour.probe import ProbePlanner
+from safewalk.control.record import Composition
+from safewalk.control.walking import WalkingController
+from safewalk.estimation.interaction import InteractionSensing
+from safewalk.estimation.online import OnlineEstimator
+from safewalk.gait.scheduler import GaitScheduler
+from safewalk.gait.stepping import SteppingLaw
+from safewalk.geometry import HeadingFrame
+from safewalk.methods import MethodSpec
+from safewalk.safety.cbf import footprint_radius
+from safewalk.safety.planner import SafetyPlanner
+from safewalk.scenario import Scenario
+from safewalk.wbc.whole_body import WholeBodyController
+from safewalk.world.perception import BoxObserver, BoxPerception
+from safewalk.world.scene import Scene
+
+
+def _orientation_error(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector e with R(q_des) = exp([e]×) R(q) [rad] (MuJoCo's log map)."""
+    local = np.zeros(3)
+    mujoco.mju_subQuat(local, q_des, q)  # log(q⁻¹ q_des), in the frame of q
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, q)
+    return mat.reshape(3, 3) @ local
+
+
+def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed: int = 0,
+                     probing: bool | None = None) -> WalkingController:
+    """The controller of ``method`` for ``scenario`` in ``scene``.
+
+    Args:
+        scene: The compiled scene of the scenario.
+        scenario: The validated scenario.
+        method: Which layers to compose.
+        seed: Seed of the perception noise.
+        probing: Whether to probe the boxes first; None: as the method says (or when
+            ``controller.probe.enabled``). Never without boxes.
+
+    Returns:
+        The controller, not reset yet.
+
+    Raises:
+        ValueError: ``controller.rates.pd_hz`` is not the simulation rate.
+    """
+    cfg = scenario.controller
+    sim_dt = scene.model.opt.timestep
+    if abs(1.0 / sim_dt - cfg.rates.pd_hz) > 1e-6 * cfg.rates.pd_hz:
+        raise ValueError("controller.rates.pd_hz must equal 1 / simulation timestep")
+    robot = scene.biped()
+    frame = HeadingFrame.from_yaw(scenario.start_yaw)
+    obstacles = scenario.obstacles
+    if probing is None:
+        probing = cfg.probe.enabled or method.probes
+    probing = probing and bool(obstacles)
+    use_safety = method.safety and bool(obstacles)
+
+    stepping = SteppingLaw(cfg.hlip, cfg.dob if method.dob else None)
+    gait = GaitScheduler(stepping.model, cfg.hlip.step_width, cfg.hlip.z0, cfg.swing,
+                         scene.floor_height, robot.foot_radius)
+    wbc = WholeBodyController(robot, cfg.task, cfg.gains, frame, cfg.hlip.z0,
+                              scene.floor_height, _orientation_error)
+
+    interaction = probe = None
+    if probing:
+        est = cfg.estimation
+        estimator = OnlineEstimator(robot.mass, stepping.model.lam,
+                                    [o.friction for o in obstacles], gamma=est.gamma,
+                                    force_scale=est.force_scale)
+        interaction = InteractionSensing(robot, estimator)
+        probe = ProbePlanner(cfg.probe, frame, classify=interaction.finish_box)
+    safety = None
+    if use_safety:
+        nav = cfg.navigation
+        names = [o.name for o in obstacles]
+        safety = SafetyPlanner(cfg.safety, [footprint_radius(o.size[:2]) for o in obstacles],
+                               nav.speed_max, nav.kp,
+                               velocity_box=(nav.backward_speed_max, nav.speed_max,
+                                             nav.lateral_speed_max),
+                               heading=scenario.start_yaw,
+                               fixed_order=[names.index(name) for name in cfg.safety.priority])
+    perception = None
+    if probe is not None or safety is not None:
+        observer = BoxObserver(scene.model, scene.box_bodies, scenario.perception,
+                               np.random.default_rng([seed, 1]))
+        perception = BoxPerception(observer, [o.size[:2] for o in obstacles],
+                                   scenario.start_yaw)
+    behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
+                          safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
+                          len(obstacles),
+                          priority=(lambda: interaction.order) if interaction else None)
+    composition = Composition(
+        probing=probing, safety_filter=cfg.safety.filter if safety is not None else None,
+        planner_margins=tuple(safety.margins) if safety is not None else None,
+        dob=stepping.dob, control_hz=cfg.rates.planner_hz, pd_hz=cfg.rates.pd_hz)
+    return WalkingController(robot, frame, gait, stepping, wbc, behaviour, interaction,
+                             perception, composition,
+                             round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt)

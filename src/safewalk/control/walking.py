@@ -1,0 +1,201 @@
+"""The walking controller: a composer that schedules its stages, nothing more.
+
+One ``WalkingController`` drives a robot in a scene. Call order per simulation step (the
+controller sees the current kinematics with no second forward pass): ``mj_step1`` →
+``controller.step(data)`` (writes ``data.ctrl``) → ``mj_step2``.
+
+Rates: the joint PD runs every simulation step on the motors' measured state, tracking
+q^d + q̇^d (t − t_tick) with the feed-forward torque, clipped at the motor limits; the control
+tick runs every ``control_every`` simulation steps. A control tick, in order, each arrow a
+boundary where the values handed on are checked finite (``safewalk.faults``):
+
+    robot state (Biped.update)
+      → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
+      → behaviour: probing / goal / safety planner → velocity command        [navigation]
+      → interaction sensing (while probing)
+      → stepping law: step of the current swing (SteppingLaw.plan)            [gait]
+      → swing reference (GaitScheduler) → whole-body controller → joint targets  [wbc]
+      → TickRecord
+
+In the starting shift (double support) only the whole-body controller runs, on the gait's
+COM reference.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
+from safewalk.biped import Biped
+from safewalk.control.record import Composition, GaitSnapshot, TickRecord
+from safewalk.estimation.interaction import InteractionReport, InteractionSensing
+from safewalk.faults import ControlFault, require_finite
+from safewalk.gait.scheduler import GaitScheduler
+from safewalk.gait.stepping import SteppingLaw, StepPlan
+from safewalk.geometry import HeadingFrame
+from safewalk.percepts import BoxView
+from safewalk.wbc.kernels import joint_pd_nb
+from safewalk.wbc.whole_body import JointTargets, WholeBodyController
+
+
+class WalkingController:
+    """Schedules the stages of a control tick and runs the joint PD every simulation step.
+
+    Args:
+        robot: The robot.
+        frame: The heading frame.
+        gait: Shift, step timing, touchdown and swing path.
+        stepping: The H-LIP stepping law.
+        wbc: The whole-body controller.
+        behaviour: Probing, navigation and the safety planner.
+        interaction: The estimator's input stage, with probing (else None).
+        perception: The boxes as perceived, when a stage needs them (else None).
+        composition: Which stages these are (for the record's readers).
+        control_every: Simulation steps per control tick.
+        sim_dt: Simulation step [s].
+
+    Attributes:
+        tau: Joint torques applied this simulation step (nu,) [N·m].
+        saturated: Whether a motor command was clipped this simulation step.
+        record: The last control tick's record (None before the first).
+    """
+
+    def __init__(self, robot: Biped, frame: HeadingFrame, gait: GaitScheduler,
+                 stepping: SteppingLaw, wbc: WholeBodyController, behaviour: Behaviour,
+                 interaction: InteractionSensing | None,
+                 perception: Callable[[mujoco.MjData], BoxView] | None,
+                 composition: Composition, control_every: int, sim_dt: float) -> None:
+        self.robot = robot
+        self.frame = frame
+        self.gait = gait
+        self.stepping = stepping
+        self.wbc = wbc
+        self.behaviour = behaviour
+        self.interaction = interaction
+        self.perception = perception
+        self.composition = composition
+        self.control_every = control_every
+        self.control_dt = control_every * sim_dt
+        self.tau = np.zeros(robot.nu)
+        self.saturated = False
+        self.record: TickRecord | None = None
+        self._targets: JointTargets | None = None
+        self._command: VelocityCommand = REST
+        self._data: mujoco.MjData | None = None
+        self._t_tick = 0.0
+        self._tick = 0
+
+    def reset(self, data: mujoco.MjData) -> None:
+        """Start from the current (standing, double-support) state."""
+        self._tick = 0
+        robot = self.robot
+        robot.update(data)
+        self.stepping.reset()
+        self.gait.reset(robot.time, self.frame, robot.com, robot.pivot)
+        self.behaviour.reset(self.gait.walk_start_time, robot.pelvis_xy)
+        self._command = REST
+
+    def step(self, data: mujoco.MjData) -> None:
+        """One simulation step: a control tick every ``control_every`` steps, the PD always."""
+        if self._tick % self.control_every == 0:
+            self._control_tick(data)
+            self._t_tick = data.time
+        self._tick += 1
+        targets, robot = self._targets, self.robot
+        self.saturated = joint_pd_nb(
+            targets.kp, targets.kd, targets.q_des, targets.qdot_des, data.time - self._t_tick,
+            data.qpos[robot.motor_qpos], data.qvel[robot.motor_dofs], targets.tau_ff,
+            robot.gear, robot.ctrl_max, data.ctrl, self.tau)
+
+    def report(self) -> InteractionReport | None:
+        """What the interaction stage learnt (None without probing); call after the episode."""
+        return self.interaction.report() if self.interaction is not None else None
+
+    def _perceive(self) -> BoxView:
+        """The perceived boxes now, checked finite (a NaN pose would poison every stage)."""
+        boxes = self.perception(self._data)
+        require_finite("perception", "box positions [m]", boxes.positions)
+        require_finite("perception", "box velocities [m/s]", boxes.velocities)
+        return boxes
+
+    def _control_tick(self, data: mujoco.MjData) -> None:
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            raise ControlFault("physics", f"non-finite robot state at t = {data.time:.4f} s")
+        self._data = data
+        self.robot.update(data)
+        step = None
+        if self.gait.state.mode == "shift":
+            self._shift_tick()
+        else:
+            step = self._walk_tick()
+        state = self.gait.state
+        interaction = self.interaction
+        self.record = TickRecord(
+            self.robot.time, self.frame.yaw,
+            GaitSnapshot(state.mode, state.stance, state.step_count, state.last_step,
+                         state.last_pivot, state.swing_target),
+            self.robot.com.copy(), self._command, step, self._targets,
+            interaction.snapshot() if interaction is not None else None,
+            self.stepping.dob_estimate, self.behaviour.probing, self.behaviour.probe_done_time)
+
+    def _set_targets(self, targets: JointTargets) -> None:
+        require_finite("wbc", "IK joint targets [rad]", targets.q_des)
+        require_finite("wbc", "IK joint velocity [rad/s]", targets.qdot_des)
+        require_finite("wbc", "feed-forward torque [N·m]", targets.tau_ff)
+        self._targets = targets
+
+    def _shift_tick(self) -> None:
+        """Double support: the COM moves onto the first stance foot's mid-stance point."""
+        reference = self.gait.shift_reference(self.robot.time)
+        self._set_targets(self.wbc.double_support(reference.com, reference.com_velocity))
+        if reference.done:
+            self.gait.begin_walk()
+            self._start_swing()
+
+    def _start_swing(self) -> None:
+        robot, gait = self.robot, self.gait
+        gait.start_swing(self.frame, robot.swing_point[gait.state.swing], self._command.kick)
+        self.stepping.start_step(robot.time, robot.com[:2].copy())
+
+    def _touchdown(self) -> None:
+        """The swing foot landed: stepping update, stance switch, next swing."""
+        robot, gait, stepping = self.robot, self.gait, self.stepping
+        old = gait.state.stance
+        new = 1 - old
+        x_pre = (stepping.preimpact(self.frame, robot.com, robot.com_velocity, robot.pivot[old],
+                                    gait.state.step_time)
+                 if stepping.observers is not None else None)
+        realised = self.frame.to_local(robot.pivot[new][:2] - robot.pivot[old][:2])
+        stepping.touchdown(robot.time, self.frame, x_pre, realised, robot.com[:2].copy(),
+                           self._command.velocity)
+        if gait.switch_stance(realised, robot.pivot[new]):
+            self.behaviour.kick_finished()
+        self._start_swing()
+
+    def _walk_tick(self) -> StepPlan:
+        """Single support: the stepping law places the swing foot, the WBC tracks it."""
+        robot, gait, stepping, frame = self.robot, self.gait, self.stepping, self.frame
+        state = gait.state
+        if gait.advance(self.control_dt, robot.touching(state.swing)):
+            self._touchdown()
+        stance, swing = state.stance, state.swing
+        pivot = robot.pivot[stance]
+        x_pre = stepping.preimpact(frame, robot.com, robot.com_velocity, pivot, state.step_time)
+        command = self.behaviour.command(robot.time, robot.pelvis_xy, state.step_count,
+                                         self._perceive)
+        require_finite("navigation", "desired velocity [m/s]", command.velocity)
+        if self.interaction is not None and command.probe is not None:
+            targets = self._targets
+            pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(swing)]
+            self.interaction.update(stance, command.boxes, command.probe.measured_box,
+                                    pd_torque, targets.swing_error)
+        self._command = command
+        step = stepping.plan(x_pre, command.velocity, swing)
+        require_finite("gait", "step lengths [m]", (step.x, step.y))
+        reference = gait.swing_reference(frame, pivot, (step.x, step.y),
+                                         robot.pivot_to_point[swing])
+        self._set_targets(self.wbc.single_support(stance, reference))
+        return step

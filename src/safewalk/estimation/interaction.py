@@ -1,0 +1,134 @@
+"""Interaction sensing: the estimator's inputs from the robot's own model and signals.
+
+While the robot probes the boxes, each control tick this stage forms what the online estimator
+(``safewalk.estimation.online``) needs from the robot: its COM state and stance pivot, the
+swing foot's front end, tracking error, motor Jacobian and joint PD torque, and, while a box is
+kicked or settles, the inverse-dynamics force on the swing foot from the residual of the
+robot's equations of motion (M q̈ + c − τ_motor − τ_passive, q̈ from filtered joint velocities,
+projected on the null space of the loop closures and the stance foot). No contact force is read:
+everything comes from the robot's model and its commands (the `Biped`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from safewalk.biped import Biped
+from safewalk.estimation.mass import ContactWindow
+from safewalk.estimation.online import (
+    BoxEstimates,
+    DerivativeFilter,
+    OnlineEstimator,
+    RobotSignals,
+    contact_force_from_residual,
+)
+from safewalk.percepts import BoxView
+
+ACCELERATION_CUTOFF_HZ = 40.0
+"""Low-pass cut-off of the joint accelerations of the inverse-dynamics force estimate [Hz]."""
+
+
+class InteractionSnapshot(NamedTuple):
+    """The force estimates of the latest update, for metrics and logs.
+
+    Attributes:
+        force_cm: Centroidal estimate f_cm of the force on the box (3,) [N].
+        force_imp: Impedance estimate f_imp (3,) [N].
+        force_paper: The paper's blend γ f_cm + (1 − γ) f_imp (3,) [N].
+        force_id: Inverse-dynamics estimate (3,) [N].
+        in_contact: Whether the swing foot is in contact with each box (n,).
+        order: Box indices by priority, highest first (heavier first, unknown first of all).
+    """
+
+    force_cm: NDArray[np.float64]
+    force_imp: NDArray[np.float64]
+    force_paper: NDArray[np.float64]
+    force_id: NDArray[np.float64]
+    in_contact: NDArray[np.bool_]
+    order: tuple[int, ...]
+
+
+class InteractionReport(NamedTuple):
+    """What the estimation learnt over an episode.
+
+    Attributes:
+        estimates: Mass estimates of each probed box, by box index.
+        windows: The contact samples recorded for each box (None for a box with none).
+        order: Box indices by priority, highest first.
+        dropped_samples: Ticks whose force estimate was not finite and was not recorded.
+    """
+
+    estimates: dict[int, BoxEstimates]
+    windows: dict[int, ContactWindow | None]
+    order: tuple[int, ...]
+    dropped_samples: int
+
+
+class InteractionSensing:
+    """Prepares the online estimator's inputs from the robot each tick; owns the estimator.
+
+    Args:
+        robot: The robot.
+        estimator: The online force and mass estimator.
+        acceleration_cutoff_hz: Cut-off of the joint-acceleration filter [Hz].
+    """
+
+    def __init__(self, robot: Biped, estimator: OnlineEstimator,
+                 acceleration_cutoff_hz: float = ACCELERATION_CUTOFF_HZ) -> None:
+        self.robot = robot
+        self.estimator = estimator
+        self._qacc = DerivativeFilter(robot.robot_nv, acceleration_cutoff_hz)
+
+    @property
+    def order(self) -> tuple[int, ...]:
+        """Box indices by priority, highest first."""
+        return self.estimator.order
+
+    def update(self, stance: int, boxes: BoxView, measured_box: int | None,
+               pd_torque: NDArray[np.float64], swing_error: float) -> None:
+        """One probing tick.
+
+        Args:
+            stance: The stance leg.
+            boxes: The boxes the probe perceived this tick.
+            measured_box: The box being kicked or settling, whose contact is a measurement
+                (None: no measurement this tick).
+            pd_torque: The swing leg's joint PD torque, feed-forward excluded [N·m].
+            swing_error: The swing foot's tracking error of the last tick [m].
+        """
+        robot, swing = self.robot, 1 - stance
+        n = robot.robot_nv
+        qacc = self._qacc.update(robot.time, robot.qvel[:n])
+        foot_force = None
+        if measured_box is not None:
+            constraints = np.vstack((robot.holonomic_rows[:, :n],
+                                     robot.contact_rows(stance, full=True)[:, :n]))
+            foot_force = contact_force_from_residual(
+                robot.mass_matrix(), qacc, robot.bias[:n], robot.applied_forces(), constraints,
+                robot.foot_jac_pos[swing][:, :n])
+        signals = RobotSignals(robot.time, robot.com, robot.com_velocity, robot.pivot[stance][:2],
+                               swing_error, robot.foot_front(swing),
+                               robot.swing_motor_jacobian(swing), pd_torque, foot_force)
+        self.estimator.update(signals, boxes.positions, boxes.velocities, boxes.half_sizes,
+                              measured_box)
+
+    def finish_box(self, box: int) -> bool:
+        """Estimate a probed box's mass now; whether it is known (the box slid)."""
+        return self.estimator.finish_box(box).best.known
+
+    def snapshot(self) -> InteractionSnapshot:
+        """The latest estimates (the contact flags copied)."""
+        est = self.estimator
+        return InteractionSnapshot(est.force_cm, est.force_imp, est.force_paper, est.force_id,
+                                   est.in_contact.copy(), est.order)
+
+    def report(self) -> InteractionReport:
+        """Everything learnt so far (call at the end of an episode: it copies the windows)."""
+        est = self.estimator
+        recorder = est.recorder
+        windows = {box: recorder.window(box) if recorder.n_samples(box) else None
+                   for box in range(len(est.frictions))}
+        return InteractionReport(dict(est.estimates), windows, est.order, est.dropped_samples)

@@ -1,0 +1,47 @@
+"""Named faults of the control stack: a layer produced, or was handed, a non-finite value.
+
+Every stage boundary of a control tick is checked (``require_finite``), so a NaN is named where
+it first appears instead of surfacing as a NaN torque, a solver error or a silently reset
+simulation further down. Measured cost: about 9 µs per 1 ms control tick, 2–3 % of the loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+FAULT_LAYERS = ("physics", "perception", "navigation", "safety", "gait", "wbc")
+"""Where a `ControlFault` can be detected, in the order data flows through a control tick."""
+
+
+class ControlFault(RuntimeError):
+    """A layer produced, or was handed, a non-finite value: the episode cannot go on.
+
+    Attributes:
+        layer: One of `FAULT_LAYERS`: ``physics`` (the simulated robot state), ``perception``
+            (the perceived boxes), ``navigation`` (the desired velocity), ``safety`` (the CBF
+            planner's command), ``gait`` (the H-LIP step, DOB correction included), ``wbc``
+            (the IK targets and the feed-forward torque).
+        message: What was non-finite.
+    """
+
+    def __init__(self, layer: str, message: str) -> None:
+        super().__init__(f"{layer}: {message}")
+        self.layer = layer
+        self.message = message
+
+
+def require_finite(layer: str, what: str, value: np.ndarray | Sequence[float]) -> None:
+    """Raise `ControlFault` for ``layer`` unless every entry of ``value`` is finite.
+
+    Args:
+        layer: One of `FAULT_LAYERS`.
+        what: The quantity, with its unit, for the message.
+        value: The values to check.
+
+    Raises:
+        ControlFault: Some entry is NaN or infinite.
+    """
+    if not np.isfinite(value).all():
+        raise ControlFault(layer, f"non-finite {what}: {np.asarray(value).tolist()}")

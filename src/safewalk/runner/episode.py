@@ -1,0 +1,224 @@
+"""Closed-loop episodes: build the scene, step physics and controller, detect falls, write results.
+
+``run_episode`` is what ``safewalk run`` calls. Each simulation step is
+``mj_step1`` → pushes and controller → ``mj_step2``. The run ends at the scenario's duration or
+earlier with a status: ``fell`` (pelvis below ``FALL_HEIGHT`` or a robot geom other than a foot
+touching the floor), ``diverged`` (the simulation blew up: a non-finite or exploding state, or
+MuJoCo flagged a bad state and reset it; or a controller layer produced a non-finite value, a
+`ControlFault`). ``reached`` means the pelvis came within the goal tolerance and the robot was
+still up at the end; otherwise ``timeout``.
+
+Faults never escape as exceptions: the summary names them (``status_detail`` always says why
+the run ended; ``fault`` gives the layer, time and message of a divergence) and each is logged
+once as a WARNING on the ``safewalk.runner`` logger. Problems the run survives degrade it and
+are listed in ``warnings`` (also logged): safety-filter brake fallbacks, force samples dropped
+as non-finite, a probed box with no contact samples (its mass stays unknown).
+
+MuJoCo's contact forces are read here for metrics only; the controller never sees them.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from safewalk.control.factory import build_controller
+from safewalk.faults import ControlFault
+from safewalk.methods import method_spec
+from safewalk.runner.metrics import LOG_RATE_HZ, EpisodeAccount
+from safewalk.runner.summary import build_summary, status_detail, warnings
+from safewalk.safety.cbf import footprint_radius, margin_for_extent
+from safewalk.scenario import Scenario
+from safewalk.world.scene import BoxSpec, Scene, build_scene
+from safewalk.world.truth import FLOOR_GEOM
+
+FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
+DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
+# Falls and divergence are checked every CHECK_EVERY simulation steps (5 ms at 2 kHz).
+CHECK_EVERY = 10
+# MuJoCo's warnings that mean the simulation became invalid. On a bad acceleration MuJoCo
+# resets the state to the model's default pose and goes on, so a finite state alone is no proof.
+_BAD_STATE_WARNINGS = {
+    mujoco.mjtWarning.mjWARN_BADQPOS: "bad qpos",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "bad qvel",
+    mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (MuJoCo reset the state)",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl",
+}
+
+_LOG = logging.getLogger(__name__)
+
+
+class Episode:
+    """One closed-loop run of a scenario.
+
+    Args:
+        scenario: Validated scenario.
+        method: ``baseline`` (H-LIP + WBC); ``cbf`` adds probing and the CBF safety planner
+            (both only with obstacles), ``cbf-dob`` the disturbance observer of
+            ``controller.dob`` on top (without obstacles it is the baseline with the DOB).
+        seed: Random seed (perception noise, jitter).
+        probing: Whether the robot probes the boxes first; None: as the method does (the
+            safety methods always probe, the baseline when ``controller.probe.enabled``).
+    """
+
+    def __init__(self, scenario: Scenario, method: str = "baseline", seed: int = 0,
+                 probing: bool | None = None) -> None:
+        spec = method_spec(method)
+        self.scenario = scenario
+        self.method = method
+        self.seed = seed
+        cfg = scenario.controller
+        boxes = [BoxSpec.from_obstacle(o) for o in scenario.obstacles]
+        self.scene: Scene = build_scene(boxes, timestep=1.0 / cfg.rates.pd_hz)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[:] = self.scene.home_qpos(scenario.start, scenario.start_yaw)
+        mujoco.mj_forward(self.model, self.data)
+        self.controller = build_controller(self.scene, scenario, spec, seed, probing)
+        radii = [footprint_radius(o.size[:2]) for o in scenario.obstacles]
+        self._box_radii = radii
+        # r_i² + ζ_i of each box's barrier on the true pelvis, the margin covering the robot's
+        # reach at box height (no tracking term): h_i ≥ 0 means the robot cannot touch box i.
+        self._barrier_threshold = [r * r + margin_for_extent(r, cfg.safety.extent)
+                                   for r in radii]
+        log_every = max(1, round(1.0 / (LOG_RATE_HZ * self.model.opt.timestep)))
+        self.account = EpisodeAccount(
+            self.scene, self.data, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
+            self._barrier_threshold, radii, [o.size[2] for o in scenario.obstacles], log_every)
+        layout = self.scene.layout
+        self._foot_geoms = set(layout.foot_geoms.tolist())
+        self._robot_geoms = set(layout.robot_geoms.tolist())
+        self._floor = self.model.geom(FLOOR_GEOM).id
+        # Called with the data after every step (kinematics computed), e.g. a video recorder.
+        self.on_step: Callable[[mujoco.MjData], None] | None = None
+
+    @property
+    def metrics(self) -> Any:
+        """The running metrics (``EpisodeAccount.metrics``)."""
+        return self.account.metrics
+
+    @property
+    def log(self) -> dict[str, list]:
+        """The time-series log, one row per log tick."""
+        return self.account.log
+
+    @property
+    def force_samples(self) -> list[tuple]:
+        """(box, true force, f_cm, f_imp, paper blend, inverse dynamics) per contact tick [N]."""
+        return self.account.force_samples
+
+    def _push_force(self, t: float) -> np.ndarray:
+        force = np.zeros(3)
+        for push in self.scenario.pushes:
+            if push.start_s <= t < push.start_s + push.duration_s:
+                force += push.force_n
+        return force
+
+    def _fall_reason(self) -> str:
+        """Why the robot counts as fallen, or "" if it does not."""
+        if self.data.qpos[2] < FALL_HEIGHT:
+            return f"pelvis height {self.data.qpos[2]:.3f} m below {FALL_HEIGHT} m"
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
+            if other in self._robot_geoms and other not in self._foot_geoms:
+                body = self.model.body(self.model.geom_bodyid[other]).name
+                name = self.model.geom(other).name
+                what = f"geom '{name}'" if name else f"geom {other}"
+                return f"robot {what} of body '{body}' touched the floor"
+        return ""
+
+    def run(self, progress: bool = False) -> dict[str, Any]:
+        """Simulate to the end or to a terminal event; return the summary dict."""
+        m, d, ctrl, account = self.model, self.data, self.controller, self.account
+        scenario = self.scenario
+        n_ticks = round(scenario.duration_s / m.opt.timestep)
+        pelvis = self.scene.layout.pelvis_body
+        stop_after = scenario.stop_after_goal_s
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            # disable=None: no bar when stderr is not a terminal (logs, CI, pipes).
+            bar = tqdm(total=round(scenario.duration_s, 2), unit="sim s", leave=False,
+                       disable=None,
+                       bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+        status, reason, fault = "timeout", "", None
+        checked = float(d.time)  # time of the last check that found the state valid [s]
+        wall_start = time.perf_counter()
+        # MuJoCo's own warnings go to the log, not to stdout and MUJOCO_LOG.TXT in the cwd.
+        previous_handler = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda text: _LOG.warning("MuJoCo: %s", text.strip()))
+        mujoco.mj_step1(m, d)
+        ctrl.reset(d)
+        on_step = self.on_step
+        try:
+            for tick in range(n_ticks):
+                push = self._push_force(d.time)
+                d.xfrc_applied[pelvis, :3] = push
+                ctrl.step(d)
+                mujoco.mj_step2(m, d)
+                account.update(tick, ctrl.record, ctrl.tau, ctrl.saturated, push)
+                reached = account.metrics.reached_time
+                if stop_after is not None and reached is not None and (
+                        d.time >= reached + stop_after):
+                    break
+                if tick % CHECK_EVERY == 0:
+                    reason = self._divergence()
+                    if reason:
+                        status = "diverged"
+                        # After a MuJoCo reset d.time restarted: report the last good check.
+                        fault = {"layer": "physics", "time_s": max(float(d.time), checked),
+                                 "message": reason}
+                        break
+                    reason = self._fall_reason()
+                    if reason:
+                        status = "fell"
+                        break
+                    checked = float(d.time)
+                mujoco.mj_step1(m, d)
+                if on_step is not None:
+                    # After mj_step1, so xpos/xmat match the new qpos (what a renderer draws).
+                    on_step(d)
+                if bar is not None and tick % 2000 == 0:
+                    bar.n = round(d.time, 2)
+                    bar.refresh()
+        except ControlFault as err:
+            status = "diverged"
+            fault = {"layer": err.layer, "time_s": float(d.time), "message": err.message}
+        finally:
+            mujoco.set_mju_user_warning(previous_handler)
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - wall_start
+        if status == "timeout" and account.metrics.reached_time is not None:
+            status = "reached"
+        report = ctrl.report()
+        summary = build_summary(scenario, self.method, self.seed, status, wall, self.scene, d,
+                                account, ctrl.record, ctrl.composition, report,
+                                self._barrier_threshold, self._box_radii)
+        summary["status_detail"] = status_detail(status, reason, fault, float(d.time), summary)
+        summary["fault"] = fault
+        summary["warnings"] = warnings(account, report, self.scene.box_names)
+        if status in ("fell", "diverged"):
+            _LOG.warning("%s", summary["status_detail"])
+        for warning in summary["warnings"]:
+            _LOG.warning("%s", warning)
+        return summary
+
+    def _divergence(self) -> str:
+        """Why the simulation state is invalid, or "" if it is not."""
+        d = self.data
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            return "non-finite simulation state"
+        speed = float(np.max(np.abs(d.qvel)))
+        if speed > DIVERGED_SPEED:
+            return f"generalised velocity {speed:.3g} beyond {DIVERGED_SPEED:g}"
+        for warning, what in _BAD_STATE_WARNINGS.items():
+            if d.warning[warning].number > 0:
+                return f"MuJoCo warning: {what}"
+        return ""

@@ -1,0 +1,198 @@
+"""The whole-body controller: task rows of the gait's outputs → projection IK, feed-forward, gains.
+
+Each control tick it stacks the task rows ξ of the current mode with the constraint rows J_h the
+robot holds (its holonomic loops, the joints it treats as rigid, the stance foot or feet), and
+solves the projection IK and the gravity feed-forward in one compiled call
+(``safewalk.wbc.kernels.wbc_solve_nb``). The joint PD then tracks q^d + q̇^d (t − t_tick) with
+the feed-forward torque at the simulation rate.
+
+Outputs, single support (``single_support``): pelvis x, y held at their measured values (zero
+error, the measured velocity: the underactuated LIP directions must not be "corrected" through
+the stance leg, ``docs/design.md`` §5.2) and the COM height; the
+pelvis orientation (roll, pitch, yaw = heading); the swing foot's tracked point and its
+orientation rows (a line foot's roll left free). The paper's stance-hip-yaw output is replaced by
+pelvis yaw (the same degree of freedom in single support, named in the world frame); its
+stance-foot-pitch output is dropped because the contact rows of the null space already fix it.
+The feed-forward holds all six stance-foot rows (the IK rows plus the robot's extra rows, a line
+foot's roll) and gives the passive motors no torque.
+
+Double support (``double_support``, the starting shift): the COM position and the pelvis
+orientation, both feet's contact rows; the feed-forward uses only the three force rows of each
+foot (no ground moments), with a larger singular-value cut-off: with the motors and springs
+locked a robot on two feet can still roll about the line between them (``docs/design.md``
+§5.10).
+
+The IK error on the COM height and pelvis orientation rows is damped, e + T_d (ξ̇ᵈ − ξ̇): the
+joint-side damping cannot see motion of the springs, so without it the body bounces on them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from safewalk.biped import LEFT, RIGHT, Biped
+from safewalk.config import GainsConfig, TaskConfig
+from safewalk.gait.scheduler import SwingReference
+from safewalk.geometry import HeadingFrame, quat_mul, yaw_quat
+from safewalk.wbc.kernels import wbc_solve_nb
+
+IK_RCOND = 1e-4
+"""Relative singular-value cut-off of the IK's rank check."""
+FF_RCOND_SINGLE = 1e-6
+"""Relative cut-off of the feed-forward least squares in single support."""
+FF_RCOND_DOUBLE = 1e-3
+"""Relative cut-off in double support, above the near-singular roll about the foot line."""
+
+OrientationError = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
+"""e = log(R(q_des) R(q)ᵀ) as a world-frame rotation vector [rad], from (q_des, q)."""
+
+
+class JointTargets(NamedTuple):
+    """What the joint PD tracks until the next control tick.
+
+    Attributes:
+        q_des: Motor joint position reference (nu,) [rad].
+        qdot_des: Motor joint velocity reference (nu,) [rad/s].
+        tau_ff: Feed-forward joint torque (nu,) [N·m].
+        kp: Joint stiffness (nu,) [N·m/rad].
+        kd: Joint damping (nu,) [N·m·s/rad].
+        ik_rank: Rank of the projected task Jacobian.
+        swing_error: Distance of the swing foot point from its reference [m] (0 in double
+            support).
+    """
+
+    q_des: NDArray[np.float64]
+    qdot_des: NDArray[np.float64]
+    tau_ff: NDArray[np.float64]
+    kp: NDArray[np.float64]
+    kd: NDArray[np.float64]
+    ik_rank: int
+    swing_error: float
+
+
+class WholeBodyController:
+    """Projection IK, gravity feed-forward and the PD gains of each leg's role.
+
+    Args:
+        robot: The robot.
+        task: Task-space damping of the IK error.
+        gains: Joint PD gains per leg role (stance, swing, double support).
+        frame: The heading frame (the desired pelvis yaw; feet turned with it).
+        com_height: COM height above the floor to hold in single support [m].
+        ground_height: Height of the floor [m].
+        orientation_error: The rotation-vector error of two quaternions.
+    """
+
+    def __init__(self, robot: Biped, task: TaskConfig, gains: GainsConfig,
+                 frame: HeadingFrame, com_height: float, ground_height: float,
+                 orientation_error: OrientationError) -> None:
+        self.robot = robot
+        self.task = task
+        self.com_height = com_height
+        self.ground_height = ground_height
+        self._orientation_error = orientation_error
+        # Desired orientations for the heading: pelvis level, each foot flat and turned with
+        # the heading from its home orientation.
+        self._pelvis_quat = yaw_quat(frame.yaw)
+        self._foot_quat = np.array([quat_mul(self._pelvis_quat, robot.foot_home_quat[leg])
+                                    for leg in (LEFT, RIGHT)])
+        # Full-length gains of each combination of leg roles (left, right).
+        role = {"stance": (gains.stance_kp, gains.stance_kd),
+                "swing": (gains.swing_kp, gains.swing_kd),
+                "double": (gains.double_kp, gains.double_kd)}
+        self._gains = {}
+        for roles in (("double", "double"), ("stance", "swing"), ("swing", "stance")):
+            kp, kd = np.zeros(robot.nu), np.zeros(robot.nu)
+            for leg, name in enumerate(roles):
+                kp[robot.leg_motors(leg)] = role[name][0]
+                kd[robot.leg_motors(leg)] = role[name][1]
+            self._gains[roles] = (kp, kd)
+        # Single-support rows, filled in place every tick.
+        nv = robot.nv
+        n_orient = robot.foot_orientation_rows(LEFT).shape[0]
+        self._n_task = 9 + n_orient
+        self._task = np.zeros((self._n_task, nv))
+        self._error = np.zeros(self._n_task)
+        self._velocity = np.zeros(self._n_task)
+        self._n_holonomic = robot.holonomic_rows.shape[0]
+        self._n_closure = self._n_holonomic + robot.frozen_rows.shape[0]
+        n_contact = robot.contact_rows(LEFT).shape[0]
+        self._constraints = np.zeros((self._n_closure + n_contact, nv))
+
+    def _pelvis_rows(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Pelvis orientation rows and their damped error e + T_d (0 − ω) (world frame)."""
+        robot = self.robot
+        err = self._orientation_error(self._pelvis_quat, robot.pelvis_quat)
+        omega = robot.pelvis_jac_rot @ robot.qvel
+        return robot.pelvis_jac_rot, err - self.task.pelvis_damping_time * omega
+
+    def double_support(self, com: NDArray[np.float64],
+                       com_velocity: NDArray[np.float64]) -> JointTargets:
+        """Both feet on the floor: track a COM position and velocity reference (world) [m, m/s]."""
+        robot = self.robot
+        pelvis_jac, pelvis_err = self._pelvis_rows()
+        task_jac = np.vstack((robot.com_jac, pelvis_jac))
+        com_err = com - robot.com
+        com_err[2] += self.task.com_height_damping_time * (com_velocity[2]
+                                                           - robot.com_velocity[2])
+        error = np.concatenate((com_err, pelvis_err))
+        velocity = np.concatenate((com_velocity, np.zeros(3)))
+        constraints = np.vstack((robot.holonomic_rows, robot.frozen_rows,
+                                 robot.contact_rows(LEFT), robot.contact_rows(RIGHT)))
+        # Feed-forward in double support: 3 force rows per foot (no ground moments).
+        ff_constraints = np.vstack((robot.holonomic_rows, robot.frozen_rows,
+                                    robot.foot_jac_pos[LEFT], robot.foot_jac_pos[RIGHT]))
+        return self._solve(task_jac, error, velocity, constraints, ff_constraints, False,
+                           robot.passive_motors(None), FF_RCOND_DOUBLE, ("double", "double"),
+                           0.0)
+
+    def single_support(self, stance: int, swing: SwingReference) -> JointTargets:
+        """One foot on the floor: pelvis, COM height and the swing foot (module docstring)."""
+        robot = self.robot
+        leg = swing.swing
+        task_jac, error, velocity = self._task, self._error, self._velocity
+        pelvis_jac, error[3:6] = self._pelvis_rows()
+        error[0:2] = 0.0
+        error[2] = (self.ground_height + self.com_height - robot.com[2]
+                    - self.task.com_height_damping_time * robot.com_velocity[2])
+        error[6:9] = swing.position - robot.swing_point[leg]
+        swing_error = float(np.linalg.norm(error[6:9]))
+        foot_axes = robot.foot_orientation_rows(leg)
+        error[9:] = foot_axes @ self._orientation_error(self._foot_quat[leg],
+                                                        robot.swing_quat[leg])
+        velocity[0:2] = robot.pelvis_jac_pos[:2] @ robot.qvel
+        velocity[2:6] = 0.0
+        velocity[6:9] = swing.velocity
+        velocity[9:] = 0.0
+        task_jac[0:2] = robot.pelvis_jac_pos[:2]
+        task_jac[2] = robot.com_jac[2]
+        task_jac[3:6] = pelvis_jac
+        task_jac[6:9] = robot.foot_jac_pos[leg]
+        np.dot(foot_axes, robot.foot_jac_rot[leg], out=task_jac[9:])
+        constraints, closure = self._constraints, self._n_closure
+        constraints[0:self._n_holonomic] = robot.holonomic_rows
+        constraints[self._n_holonomic:closure] = robot.frozen_rows
+        robot.contact_rows(stance, out=constraints[closure:])
+        roles = ("stance", "swing") if stance == LEFT else ("swing", "stance")
+        return self._solve(task_jac, error, velocity, constraints,
+                           robot.feedforward_extra_rows(stance), True,
+                           robot.passive_motors(stance), FF_RCOND_SINGLE, roles, swing_error)
+
+    def _solve(self, task_jac: NDArray[np.float64], error: NDArray[np.float64],
+               velocity: NDArray[np.float64], constraints: NDArray[np.float64],
+               ff_rows: NDArray[np.float64], ff_extends_ik: bool,
+               passive: NDArray[np.bool_], ff_rcond: float, roles: tuple[str, str],
+               swing_error: float) -> JointTargets:
+        """Projection IK and gravity feed-forward in one compiled call (``wbc.kernels``)."""
+        robot = self.robot
+        dq, qdot, rank, _, tau_ff = wbc_solve_nb(
+            constraints, task_jac, error, velocity, IK_RCOND, ff_rows, ff_extends_ik,
+            robot.motor_dofs, robot.bias, passive, ff_rcond)
+        motors = robot.motor_dofs
+        kp, kd = self._gains[roles]
+        return JointTargets(robot.motor_q + dq[motors], qdot[motors], tau_ff, kp, kd, rank,
+                            swing_error)
