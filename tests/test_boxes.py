@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from safewalk.world.scene import BoxSpec, build_scene
 from safewalk.world.truth import (
     box_floor_friction_coefficients,
     box_geoms,
@@ -14,7 +15,6 @@ from safewalk.world.truth import (
     foot_floor_friction_coefficients,
     robot_box_forces,
 )
-from safewalk.world.scene import BoxSpec, build_scene
 
 G = 9.81
 MASS = 10.0

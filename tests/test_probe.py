@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from safewalk.config import ProbeConfig
 from safewalk.behaviour.probe import ProbePlanner
 from safewalk.biped import LEFT, RIGHT
+from safewalk.config import ProbeConfig
 from safewalk.geometry import HeadingFrame
 
 FRAME = HeadingFrame.from_yaw(0.0)

@@ -15,7 +15,7 @@ from safewalk.behaviour.navigation import Navigator
 from safewalk.behaviour.probe import ProbePlanner
 from safewalk.cli import main
 from safewalk.faults import FAULT_LAYERS
-from safewalk.gait.stepping import StepPlan, SteppingLaw
+from safewalk.gait.stepping import SteppingLaw, StepPlan
 from safewalk.runner import Episode
 from safewalk.safety.planner import SafetyPlanner
 from safewalk.scenario import load_scenario

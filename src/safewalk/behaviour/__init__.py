@@ -1,2 +1,4 @@
-"""Where to walk: goal navigation, probing of unknown boxes, and their scheduling with the safety
-planner into one velocity command per control tick (MuJoCo-free)."""
+"""Where to walk: goal navigation, probing of unknown boxes and the safety planner's schedule.
+
+All MuJoCo-free; ``command.Behaviour`` turns them into one velocity command per control tick.
+"""

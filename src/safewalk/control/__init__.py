@@ -1,2 +1,5 @@
-"""The walking controller: a composer of stages (``walking``), their wiring (``factory``) and the
-per-tick record its observers read (``record``)."""
+"""The walking controller: a composer of stages and the record its observers read.
+
+``walking`` schedules the stages, ``factory`` wires them for a scenario and a method, ``record``
+holds the per-tick record.
+"""
