@@ -16,7 +16,7 @@ import numpy as np
 from timing import time_calls
 
 from safewalk.safety.cbf import DiskBarrier, barrier_constraint
-from safewalk.safety.filter import HardFilter, LexicographicFilter, PaperFilter
+from safewalk.safety.filters import HardFilter, LexicographicFilter, PaperFilter
 
 K1 = K2 = 3.0
 U_MAX = 3.0

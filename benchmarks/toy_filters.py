@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from safewalk.safety.cbf import DiskBarrier, barrier_constraint
-from safewalk.safety.filter import LexicographicFilter, PaperFilter
+from safewalk.safety.filters import LexicographicFilter, PaperFilter
 
 K1, K2, U_MAX = 3.0, 3.0, 3.0
 

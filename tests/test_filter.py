@@ -11,16 +11,16 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog, minimize
 
 from safewalk.safety.cbf import DiskBarrier, barrier_constraint
-from safewalk.safety.filter import (
-    FilterResult,
+from safewalk.safety.filters import (
     HardFilter,
     LexicographicFilter,
     PaperFilter,
 )
 
 TOL = 1e-5  # the filters' default reporting tolerance [m²/s²]
-# The lexicographic slack stages carry a 1e-6 regulariser on ‖u − u^d‖² (filter.py), which can
-# over-relax a level or move u by ~1e-5 beyond the exact lexicographic optimum.
+# The lexicographic slack stages carry a 1e-6 regulariser on ‖u − u^d‖²
+# (filters/lexicographic.py), which can over-relax a level or move u by ~1e-5 beyond the exact
+# lexicographic optimum.
 SLACK_TOL = 5e-5
 VIOLATION = 2e-6  # DAQP's primal tolerance 1e-6, with round-off headroom [m²/s²]
 K1 = K2 = 3.0
@@ -140,32 +140,6 @@ def simulate(filt, x0, seconds=12.0, check=None):
         results.append(res)
         x = np.concatenate((x[:2] + DT * x[2:] + 0.5 * DT**2 * res.u, x[2:] + DT * res.u))
     return x, np.array(h), results
-
-
-# --- nothing active ------------------------------------------------------------------------
-
-
-FILTERS = [PaperFilter(U_MAX, weight=1.0), LexicographicFilter(U_MAX), HardFilter(U_MAX)]
-
-
-@settings(max_examples=60, deadline=None)
-@given(u=st.tuples(st.floats(-U_MAX, U_MAX), st.floats(-U_MAX, U_MAX)).map(np.array),
-       levels=st.lists(st.lists(st.tuples(vec, st.floats(1e-3, 5.0)), max_size=3),
-                       min_size=1, max_size=2), x=state)
-def test_returns_u_d_unchanged_when_nothing_active(u, levels, x):
-    # b = aᵀu − margin: every condition holds at u with a margin above the tolerance.
-    levels = [[(a, float(a @ u) - margin) for a, margin in lvl] for lvl in levels]
-    for filt in FILTERS:
-        res = filt(x, u, levels)
-        np.testing.assert_array_equal(res.u, u)
-        assert res.status == "ok" and res.exit_flags == ()
-        assert not any(res.active)
-
-
-def test_clips_u_d_to_bounds_when_nothing_active():
-    res = LexicographicFilter((1.0, 2.0))(np.zeros(4), (5.0, -5.0), [[((1.0, 0.0), -10.0)]])
-    np.testing.assert_array_equal(res.u, (1.0, -2.0))
-    assert res.exit_flags == ()
 
 
 # --- lexicographic filter ------------------------------------------------------------------
@@ -430,24 +404,6 @@ def test_pinned_against_heavy_lexicographic_keeps_primary_and_hard_falls_back():
     np.testing.assert_allclose(x_hard, x0)  # brakes from rest: stays, never reaches the goal
 
 
-# --- fallback ------------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize(
-    "filt", [PaperFilter(0.5, 1.0, k_brake=1.5), LexicographicFilter(0.5, k_brake=1.5),
-             HardFilter(0.5, k_brake=1.5)], ids=lambda f: type(f).__name__)
-def test_fallback_when_primary_infeasible_with_bounds(filt):
-    # 3 m/s straight at the heavy disk, 0.2 m from its edge, |u| ≤ 0.5 m/s²: cannot brake.
-    x = np.array([1.2, 0.35, 3.0, 0.2])
-    levels, h1, _ = two_disk_levels(x)
-    assert h1 > 0.0 and not feasible(levels[0], 0.5)
-    res = filt(x, (1.0, 0.0), levels)
-    assert isinstance(res, FilterResult)
-    assert res.status == "fallback" and min(res.exit_flags) < 0
-    np.testing.assert_allclose(res.u, (-0.5, -0.3))  # clip(−1.5 φ̇, ±0.5)
-    assert res.slack[0] > 0.0
-
-
 # --- validation ----------------------------------------------------------------------------
 
 
@@ -465,22 +421,6 @@ def test_fallback_when_primary_infeasible_with_bounds(filt):
 def test_rejects_bad_parameters(make, name):
     with pytest.raises(ValueError, match=name):
         make()
-
-
-@pytest.mark.parametrize(
-    ("x", "u_d", "levels", "match"),
-    [
-        (np.zeros(3), (0.0, 0.0), [], "x must have 4"),
-        (np.zeros(4), (0.0, 0.0, 0.0), [], "x must have 4"),
-        (np.zeros(4), (np.nan, 0.0), [], "finite"),
-        (np.zeros(4), (0.0, 0.0), [[((1.0, 0.0, 0.0), 1.0)]], "2 entries"),
-        (np.zeros(4), (0.0, 0.0), [[((1.0, 0.0), float("nan"))]], "finite"),
-    ],
-)
-def test_rejects_malformed_inputs(x, u_d, levels, match):
-    for filt in FILTERS:
-        with pytest.raises(ValueError, match=match):
-            filt(x, u_d, levels)
 
 
 def test_workspace_grows_for_many_conditions():

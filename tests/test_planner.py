@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from safewalk.config import ControllerConfig, SafetyConfig
-from safewalk.safety.planner import SafetyPlanner, priority_levels
+from safewalk.safety.filters import FILTERS
+from safewalk.safety.planner import SafetyPlanner
 
 RADIUS = 0.5 * math.hypot(0.3, 0.3)
 
@@ -59,11 +60,27 @@ def test_margin_covers_extent_and_tracking():
     assert barrier.safe_distance == pytest.approx(RADIUS + 0.25)
 
 
-def test_priority_levels_per_filter():
-    assert priority_levels([1, 0, 2], "paper") == [[1], [0, 2]]
-    assert priority_levels([1, 0, 2], "lexicographic") == [[1], [0], [2]]
-    assert priority_levels([1, 0, 2], "hard") == [[1, 0, 2]]
-    assert priority_levels([], "paper") == []
+@pytest.mark.parametrize(("name", "levels"), [
+    ("paper", [[1], [0, 2]]), ("lexicographic", [[1], [0], [2]]), ("hard", [[1, 0, 2]]),
+])
+def test_each_filter_groups_the_obstacles_into_its_levels(name, levels):
+    filt = FILTERS[name].from_config(SafetyConfig(filter=name))
+    assert filt.levels([1, 0, 2]) == levels
+    assert filt.levels([]) == []
+
+
+@pytest.mark.parametrize(("name", "filtered_levels"), [
+    ("paper", 2), ("lexicographic", 3), ("hard", 1),
+])
+def test_planner_filters_with_the_levels_its_filter_asks_for(name, filtered_levels):
+    # Two obstacles; the lexicographic filter ranks a tracking level below the primary.
+    boxes = np.array([[1.0, -0.4], [1.0, 0.4]])
+    planner = SafetyPlanner(SafetyConfig(filter=name), [RADIUS] * 2, speed_max=0.5,
+                            position_gain=1.0)
+    planner.reset(np.zeros(2), np.zeros(2))
+    step = planner.step(np.array([3.2, 0.0]), np.zeros(2), boxes, np.zeros((2, 2)), (1, 0))
+    assert step.levels == tuple(tuple(level) for level in planner.filter.levels((1, 0)))
+    assert len(step.result.slack) == filtered_levels
 
 
 def test_planner_waits_for_a_lagging_robot():

@@ -5,11 +5,11 @@ import dataclasses
 import json
 import logging
 
+import daqp
 import numpy as np
 import pytest
 
 import safewalk.controller as controller_module
-import safewalk.safety.filter as filter_module
 from safewalk.cli import main
 from safewalk.controller import FAULT_LAYERS, WalkingController
 from safewalk.estimation.probe import ProbePlanner
@@ -174,13 +174,13 @@ def test_fall_is_named_with_its_reason(caplog):
 
 
 def test_unsolvable_qp_degrades_to_the_brake(monkeypatch, caplog, probing_done):
-    solve = filter_module.daqp.solve
+    solve = daqp.solve
 
     def failing(*args):
         x, fval, _, info = solve(*args)
         return x, fval, -4, info  # "iteration limit": the filter must not trust x
 
-    monkeypatch.setattr(filter_module.daqp, "solve", failing)
+    monkeypatch.setattr(daqp, "solve", failing)
     # Without probing the planner reaches the boxes (and needs QPs) by about 5 s.
     summary, lines = run_logged(caplog, Episode(paper(8.0), method="cbf"))
     assert summary["status"] in ("timeout", "reached") and summary["fault"] is None

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from safewalk.safety.filters import FILTERS
+
 
 @dataclass(frozen=True)
 class Range:
@@ -344,8 +346,9 @@ class SafetyConfig:
     """The CBF safety planner (``safewalk.safety.planner``), used by the ``cbf`` methods.
 
     Attributes:
-        filter: ``"paper"`` (the paper's hierarchical QP as printed), ``"lexicographic"``
-            (strict priorities, one level per obstacle) or ``"hard"`` (every CBF hard).
+        filter: A name in ``safewalk.safety.filters.FILTERS``: ``"paper"`` (the paper's
+            hierarchical QP as printed), ``"lexicographic"`` (strict priorities, one level per
+            obstacle) or ``"hard"`` (every CBF hard).
         rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``.
         k1: First exponential-CBF gain, ψ = ḣ + k₁h [1/s].
         k2: Second exponential-CBF gain, ψ̇ + k₂ψ ≥ 0 [1/s].
@@ -385,13 +388,12 @@ class SafetyConfig:
     priority: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.filter not in SAFETY_FILTERS:
+        if self.filter not in FILTERS:
             raise ValueError(f"controller.safety.filter must be one of "
-                             f"{', '.join(repr(f) for f in SAFETY_FILTERS)}, got {self.filter!r}")
+                             f"{', '.join(repr(f) for f in FILTERS)}, got {self.filter!r}")
         _check_ranges("safety", self, _SAFETY_RANGES)
 
 
-SAFETY_FILTERS = ("paper", "lexicographic", "hard")
 DOB_KINDS = ("off", "paper", "state")
 DOB_HOLDS = ("velocity", "speed")
 DOB_STEP_INPUTS = ("measured", "commanded")

@@ -8,11 +8,12 @@ a point robot. Each planner tick (``SafetyConfig.rate_hz``):
    planner waits for a robot that lags it; then u^d = k_v (v^d − φ̇).
 2. One exponential-CBF condition per obstacle (``safety.cbf.barrier_constraint``, relative
    degree 2 handled by ψ = ḣ + k₁h, ψ̇ + k₂ψ ≥ 0, affine in u), grouped into priority levels by
-   the estimator's order (heavier first, unknown first of all): the paper's filter takes the
-   first obstacle as primary and the rest as its secondary level; the lexicographic filter
-   one level per obstacle, with a tracking level (u = u^d) right below the primary, so that
-   reaching the goal outranks every obstacle but the first; the hard filter one level with
-   all.
+   the estimator's order (heavier first, unknown first of all) as the configured filter of
+   ``safewalk.safety.filters.FILTERS`` groups them (`SafetyFilter.levels`): the paper's filter
+   takes the first obstacle as primary and the rest as its secondary level; the lexicographic
+   filter one level per obstacle, adding a tracking level (u = u^d) right below the primary
+   (`SafetyFilter.with_progress`), so that reaching the goal outranks every obstacle but the
+   first; the hard filter one level with all.
 3. The filtered u is held over the tick and integrated exactly (zero-order hold):
    φ ← φ + φ̇ dt + ½u dt², φ̇ ← φ̇ + u dt.
 4. The robot is handed the safe velocity with a position correction, v_cmd = φ̇ + k_t (φ − p),
@@ -35,43 +36,7 @@ from numpy.typing import NDArray
 
 from safewalk.config import SafetyConfig
 from safewalk.safety.cbf import DiskBarrier, barrier_constraint, margin_for_extent
-from safewalk.safety.filter import (
-    FilterResult,
-    HardFilter,
-    LexicographicFilter,
-    PaperFilter,
-    SafetyFilter,
-)
-
-
-def make_filter(config: SafetyConfig) -> SafetyFilter:
-    """The filter named by ``config.filter`` with the configured bounds and gains."""
-    if config.filter == "paper":
-        return PaperFilter(config.accel_max, config.weight, k_brake=config.k_brake)
-    if config.filter == "lexicographic":
-        return LexicographicFilter(config.accel_max, k_brake=config.k_brake)
-    return HardFilter(config.accel_max, k_brake=config.k_brake)
-
-
-def priority_levels(order: Sequence[int], filter_name: str) -> list[list[int]]:
-    """Group obstacle indices (highest priority first) into the filter's levels.
-
-    Args:
-        order: Obstacle indices, highest priority first.
-        filter_name: ``"paper"`` (primary, then all others as one secondary level),
-            ``"lexicographic"`` (one level each) or ``"hard"`` (one level with all).
-
-    Returns:
-        The levels, highest first, each a list of obstacle indices.
-    """
-    order = list(order)
-    if not order:
-        return []
-    if filter_name == "paper":
-        return [order[:1], order[1:]] if len(order) > 1 else [order]
-    if filter_name == "lexicographic":
-        return [[i] for i in order]
-    return [order]
+from safewalk.safety.filters import FILTERS, FilterResult
 
 
 @dataclass(frozen=True)
@@ -130,7 +95,7 @@ class SafetyPlanner:
         self.radii = [float(r) for r in radii]
         reach = config.extent + config.tracking_margin
         self.margins = [margin_for_extent(r, reach) for r in self.radii]
-        self.filter = make_filter(config)
+        self.filter = FILTERS[config.filter].from_config(config)
         self.velocity_box = velocity_box
         self.fixed_order = tuple(fixed_order)
         self._cos, self._sin = math.cos(heading), math.sin(heading)
@@ -188,16 +153,9 @@ class SafetyPlanner:
             a, b, h[i] = barrier_constraint(state, barrier, cfg.k1, cfg.k2,
                                             obstacle_velocities[i][:2])
             rows.append((a, b))
-        levels = priority_levels(self.fixed_order or order, cfg.filter)
-        condition_levels = [[rows[i] for i in level] for level in levels]
-        if cfg.filter == "lexicographic" and len(condition_levels) > 1:
-            # Progress ranks between the primary and the lower obstacles (the paper's
-            # hierarchy: avoid the heavy box, reach the goal, then avoid the light one); without
-            # it, braking would satisfy every obstacle level and the filter would stall.
-            u0, u1 = float(u_des[0]), float(u_des[1])
-            tracking = [((1.0, 0.0), u0), ((-1.0, 0.0), -u0), ((0.0, 1.0), u1),
-                        ((0.0, -1.0), -u1)]
-            condition_levels.insert(1, tracking)
+        levels = self.filter.levels(self.fixed_order or order)
+        condition_levels = self.filter.with_progress(
+            [[rows[i] for i in level] for level in levels], u_des)
         result = self.filter(state, u_des, condition_levels)
         u = result.u
         dt = self.dt
