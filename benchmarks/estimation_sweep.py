@@ -18,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-METHODS = ("paper", "batch", "impulse")
+from safewalk.estimation.mass import ESTIMATORS
 
 
 def _draw(rng: np.random.Generator) -> dict:
@@ -55,7 +55,7 @@ def _run(job: tuple[int, dict]) -> dict:
     for box, by_method in s["mass_estimates_by_method"].items():
         out["errors"][box] = {m: (None if by_method[m]["mass_kg"] is None
                                   else by_method[m]["mass_kg"] / truth[box] - 1.0)
-                              for m in METHODS}
+                              for m in ESTIMATORS}
     fq = s["force_estimate"]
     out["force_mae_n"] = {k: v["mae_n"] for k, v in fq.items() if isinstance(v, dict)}
     out["force_corr"] = {k: v["correlation_xy"] for k, v in fq.items() if isinstance(v, dict)}
@@ -86,7 +86,7 @@ def main() -> None:
     print(f"\nruns {n}; priority order right in {sum(r['order_right'] for r in results)}/{n}; "
           f"fell while probing {sum(r['fell_while_probing'] for r in results)}/{n}; "
           f"probing finished {sum(r['probe_done'] for r in results)}/{n}")
-    for m in METHODS:
+    for m in ESTIMATORS:
         errs = [abs(r["errors"][b][m]) for r in results for b in r["errors"]
                 if r["errors"][b][m] is not None]
         known = len(errs)

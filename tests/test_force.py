@@ -12,9 +12,9 @@ from safewalk.estimation.force import (
     centroidal_interaction_force,
     impedance_interaction_force,
 )
+from safewalk.geometry import GRAVITY as G
 
 M = 33.3
-G = 9.81
 
 
 class TestCentroidal:

@@ -10,18 +10,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from safewalk.estimation.mass import (
-    ContactWindow,
+    ESTIMATORS,
     MassEstimate,
     batch_estimate,
     estimate_from_samples,
     impulse_momentum_estimate,
     paper_estimate,
-    smooth,
     static_lower_bound,
-    subsample_counts,
 )
+from safewalk.estimation.samples import ContactWindow, smooth
+from safewalk.estimation.subsample import subsample_counts
+from safewalk.geometry import GRAVITY as G
 
-G = 9.81
 DT = 5e-4
 
 
@@ -52,17 +52,12 @@ def sliding_push(m, mu, rng, n=2000, dt=DT, t0=0.0):
 
 
 def estimate(method, f, v, a, mu):
-    if method == "paper":
-        return paper_estimate(f, v, a, mu)
-    if method == "batch":
-        return batch_estimate(f, v, a, mu)
-    return impulse_momentum_estimate(f, v, DT, mu)
+    """The registered estimator ``method`` on samples DT apart, as the controller runs it."""
+    return estimate_from_samples(ContactWindow(DT * np.arange(len(f)), f, v, a), mu, method)
 
 
-METHODS = ("paper", "batch", "impulse")
 
-
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ESTIMATORS)
 @pytest.mark.parametrize("seed", range(4))
 def test_noise_free_recovers_mass_within_one_percent(method, seed):
     rng = np.random.default_rng(seed)
@@ -82,7 +77,7 @@ def test_vertical_force_sign_pressing_down_adds_friction():
     v = np.tile([0.3, 0.0], (n, 1))
     a = np.zeros((n, 2))
     f = np.tile([mu * (m * G + p), 0.0, -p], (n, 1))
-    for method in METHODS:
+    for method in ESTIMATORS:
         assert estimate(method, f, v, a, mu).mass_kg == pytest.approx(m, rel=1e-9)
     # Ignoring f_z would read the press as mass.
     assert batch_estimate(f * [1, 1, 0], v, a, mu).mass_kg == pytest.approx(m + p / G)
@@ -97,7 +92,7 @@ def test_vertical_force_sign_pressing_down_adds_friction():
 def test_property_random_masses(m, mu, seed):
     rng = np.random.default_rng(seed)
     _, f, v, a = sliding_push(m, mu, rng, n=400)
-    for method in METHODS:
+    for method in ESTIMATORS:
         assert estimate(method, f, v, a, mu).mass_kg == pytest.approx(m, rel=0.01)
 
 
@@ -259,7 +254,7 @@ class TestUnknown:
     def _call_all(self, f, v, a, mu=0.5):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            return [estimate(method, f, v, a, mu) for method in METHODS]
+            return [estimate(method, f, v, a, mu) for method in ESTIMATORS]
 
     def test_no_samples(self):
         for est in self._call_all(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2))):
@@ -296,7 +291,7 @@ class TestUnknown:
 
     def test_single_sample(self):
         f, v, a = np.array([[5.0, 0.0, 0.0]]), np.array([[0.3, 0.0]]), np.array([[0.0, 0.0]])
-        paper, batch, impulse = self._call_all(f, v, a)
+        paper, batch, impulse = (estimate(m, f, v, a, 0.5) for m in ("paper", "batch", "impulse"))
         assert paper.mass_kg == pytest.approx(5.0 / (0.5 * G)) and paper.std_kg is None
         assert batch.mass_kg == pytest.approx(5.0 / (0.5 * G))
         assert not impulse.known
@@ -398,7 +393,7 @@ class TestWindows:
         window = ContactWindow(
             np.r_[t_s, t], np.vstack([f_s, f]), np.vstack([still, v]), np.vstack([still, a])
         )
-        for method in METHODS:
+        for method in ESTIMATORS:
             est = estimate_from_samples(window, mu, method)
             assert est.method == method
             assert est.mass_kg == pytest.approx(m, rel=0.01)
@@ -416,7 +411,7 @@ class TestWindows:
 
     def test_empty_window(self):
         window = ContactWindow(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 2)))
-        for method in METHODS:
+        for method in ESTIMATORS:
             assert not estimate_from_samples(window, 0.5, method).known
 
     def test_subsample_counts_clip_to_available(self):

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from safewalk.estimation.mass import subsample_counts
-from safewalk.estimation.online import METHODS
+from safewalk.estimation.mass import ESTIMATORS
+from safewalk.estimation.subsample import subsample_counts
 from safewalk.io import atomic_write_bytes, atomic_write_json
 from safewalk.scenario import Scenario
 
@@ -74,7 +74,7 @@ def estimates_from_episode(episode: Episode, summary: dict[str, Any]) -> dict[st
             window = estimator.recorder.window(i)
             counts = _counts(n)
             entry["counts"] = list(counts)
-            for method in METHODS:
+            for method in ESTIMATORS:
                 subs = subsample_counts(window, obstacle.friction, counts, method,
                                         cutoff_hz=SMOOTHING_HZ)
                 entry["estimates"][method] = [
@@ -99,9 +99,10 @@ def plot_fig5(result: dict[str, Any], path: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     names = list(result["boxes"])
-    fig, axes = plt.subplots(1, len(METHODS), figsize=(4.2 * len(METHODS), 3.6), sharey=True)
+    fig, axes = plt.subplots(1, len(ESTIMATORS), figsize=(4.2 * len(ESTIMATORS), 3.6),
+                             sharey=True)
     colours = dict(zip(names, ("tab:red", "tab:blue", "tab:green", "tab:orange"), strict=False))
-    for ax, method in zip(np.atleast_1d(axes), METHODS, strict=True):
+    for ax, method in zip(np.atleast_1d(axes), ESTIMATORS, strict=True):
         for k, name in enumerate(names):
             box = result["boxes"][name]
             ax.axhline(box["true_mass_kg"], color=colours[name], ls="--", lw=1,

@@ -17,7 +17,8 @@ from collections.abc import Hashable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from safewalk.estimation.mass import ContactWindow, G
+from safewalk.estimation.samples import ContactWindow
+from safewalk.geometry import GRAVITY
 
 # One recorded sample: time [s], force on the box [N], box velocity and acceleration (xy).
 _Row = tuple[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]
@@ -55,7 +56,7 @@ def _gain(k: ArrayLike, name: str) -> NDArray[np.float64]:
 
 
 def centroidal_interaction_force(
-    total_mass: float, com_acc: ArrayLike, ground_force_nominal: ArrayLike, g: float = G
+    total_mass: float, com_acc: ArrayLike, ground_force_nominal: ArrayLike, g: float = GRAVITY
 ) -> NDArray[np.float64]:
     """Force on the box from the robot's centroidal dynamics, ``f^cm`` of the paper.
 

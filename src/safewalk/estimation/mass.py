@@ -22,10 +22,16 @@ Estimators (each returns a :class:`MassEstimate` carrying its sample count and u
 * :func:`batch_estimate`: one least-squares fit over the window,
   ``m = Σ φ_iᵀ y_i / Σ φ_iᵀ φ_i``. Noise in ``a`` enters ``Σ φᵀφ`` squared and biases ``m``
   low, so DESIGN.md asks for force and velocity (and acceleration) smoothed ALIKE before the
-  fit; :func:`smooth` does that, and the caller decides whether to use it.
+  fit; :func:`~safewalk.estimation.samples.smooth` does that, and the caller decides whether
+  to use it.
 * :func:`impulse_momentum_estimate`: the model integrated over the sliding window needs no
   acceleration at all, only velocity differences; the most robust to the chattering box.
 * :func:`static_lower_bound`: the bound above for a box that did not move.
+
+:data:`ESTIMATORS` is the one list of the estimators, by name, each in the form that reads a
+:class:`~safewalk.estimation.samples.ContactWindow`; :func:`estimate_from_samples` runs one of
+them, and the online estimation, the Fig. 5 analysis and the benchmarks iterate over it. To add
+an estimator, write it here and add its window form to :data:`ESTIMATORS`.
 
 Degenerate input (no samples, no force, a box that never slid, a vanishing regressor) gives
 an estimate with ``mass_kg=None`` ("unknown"), never a division by zero or a NaN. NaN or
@@ -36,32 +42,35 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, NamedTuple
+from types import MappingProxyType
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import butter, sosfiltfilt
+
+from safewalk.estimation.samples import (
+    ContactWindow,
+    check_quantile,
+    finite_array,
+    finite_scalar,
+    force_samples,
+    horizontal_samples,
+)
+from safewalk.geometry import GRAVITY
 
 __all__ = [
-    "ContactWindow",
+    "BEST_ESTIMATOR",
+    "ESTIMATORS",
     "MassEstimate",
-    "Method",
-    "Subsample",
+    "WindowEstimator",
     "batch_estimate",
     "estimate_from_samples",
     "impulse_momentum_estimate",
     "paper_estimate",
-    "smooth",
     "static_lower_bound",
-    "subsample_counts",
 ]
-
-Method = Literal["batch", "paper", "impulse"]
-
-G = 9.81
-"""Default gravitational acceleration [m/s²]."""
 
 # Smallest φᵀφ [(m/s²)²] a per-sample fit divides by: below it the sample carries no
 # information about m (the friction term cancels the acceleration) and only amplifies noise.
@@ -83,7 +92,7 @@ class MassEstimate:
             (unknown mass, or too few samples).
         n_samples: Number of samples the estimate used.
         lower_bound_kg: Lower bound on the mass [kg] from static samples, ``None`` if none.
-        method: Name of the estimator (``"paper"``, ``"batch"``, ``"impulse"``, ...).
+        method: Name of the estimator, a key of :data:`ESTIMATORS`.
     """
 
     mass_kg: float | None
@@ -112,48 +121,6 @@ class MassEstimate:
         """The "unknown" estimate of ``method`` after ``n_samples`` usable samples."""
         return cls(None, None, n_samples, lower_bound_kg, method)
 
-
-# --------------------------------------------------------------------------- validation
-
-
-def _finite(x: ArrayLike, name: str) -> NDArray[np.float64]:
-    arr = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
-
-
-def _finite_scalar(x: float, name: str, *, minimum: float = 0.0, strict: bool = False) -> float:
-    value = float(x)
-    bad = value <= minimum if strict else value < minimum
-    if not math.isfinite(value) or bad:
-        relation = ">" if strict else ">="
-        raise ValueError(f"{name} must be finite and {relation} {minimum}, got {x!r}")
-    return value
-
-
-def _horizontal(x: ArrayLike, name: str, n: int) -> NDArray[np.float64]:
-    """An (n, 2) array of horizontal components from an (n, 2) or (n, 3) input."""
-    arr = _finite(x, name)
-    if n == 0 and arr.size == 0:
-        return np.zeros((0, 2))
-    if arr.ndim != 2 or arr.shape[0] != n or arr.shape[1] not in (2, 3):
-        raise ValueError(f"{name} must have shape ({n}, 2) or ({n}, 3), got {arr.shape}")
-    return arr[:, :2]
-
-
-def _forces(f: ArrayLike) -> NDArray[np.float64]:
-    arr = _finite(f, "f")
-    if arr.size == 0:
-        return np.zeros((0, 3))
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"f must have shape (N, 3), got {arr.shape}")
-    return arr
-
-
-def _check_quantile(q: float | None, name: str) -> None:
-    if q is not None and not (0.0 < q <= 1.0):
-        raise ValueError(f"{name} must be in (0, 1] or None, got {q!r}")
 
 
 # --------------------------------------------------------------------------- model pieces
@@ -195,76 +162,6 @@ def _regression(
     return y, phi
 
 
-# --------------------------------------------------------------------------- smoothing
-
-
-def _end_value(x: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-    """Value at sample 0 of the least-squares line through the first ``k`` samples."""
-    s = np.arange(k, dtype=float)
-    s_c = s - s.mean()
-    head = x[:k].reshape(k, -1)
-    mean = head.mean(axis=0)
-    slope = s_c @ (head - mean) / float(s_c @ s_c)
-    return (mean - slope * s.mean()).reshape(x.shape[1:])
-
-
-def smooth(x: ArrayLike, dt: float, cutoff_hz: float, order: int = 2) -> NDArray[np.float64]:
-    """Zero-phase Butterworth low-pass along the first axis (time).
-
-    Runs a Butterworth filter of ``order`` forward and backward (``scipy.signal.sosfiltfilt``,
-    the second-order-section form of ``filtfilt``, which stays well conditioned at the small
-    normalised cutoffs used here, e.g. 5 Hz at 2 kHz). The magnitude response is
-    ``1 / (1 + (f / f_c)^(2·order))`` with zero phase, so it is for offline windows only.
-    Smooth the force, velocity and acceleration with the SAME call parameters: the fit relates
-    them sample by sample, and a filter applied to one side only shifts or attenuates it
-    relative to the other.
-
-    Edges: the filter needs the signal beyond the window. The window is first detrended by
-    the straight line joining its two end values, each the end point of a least-squares line
-    through the first (last) quarter cutoff period, then padded with one cutoff period of
-    zeros on each side, filtered, and the line added back. Straight lines pass exactly
-    (a zero-phase filter with unit DC gain preserves them) and, unlike ``filtfilt``'s default
-    odd reflection about the single end sample, the padding does not inherit that sample's
-    noise: reflecting about a raw sample of a box's acceleration (σ ≈ 10 m/s²) shifted the
-    whole padding, and the noisy batch fits of the tests came out 11–56 % low instead of
-    3–10 %. Windows shorter than a cutoff period are still distorted at the edges (the filter
-    cannot know their continuation); a window not
-    longer than ``3 (2 n_sections + 1)`` samples (scipy's minimum pad) is returned unchanged.
-
-    Args:
-        x: Samples, shape (N,) or (N, k).
-        dt: Sample period [s], > 0.
-        cutoff_hz: Cutoff frequency [Hz], in (0, 1 / (2 dt)).
-        order: Filter order (>= 1); the zero-phase result has twice that order.
-
-    Returns:
-        The smoothed samples, same shape as ``x`` (a copy).
-
-    Raises:
-        ValueError: On NaN input or invalid ``dt``, ``cutoff_hz`` or ``order``.
-    """
-    arr = _finite(x, "x")
-    dt = _finite_scalar(dt, "dt", strict=True)
-    nyquist = 0.5 / dt
-    cutoff = _finite_scalar(cutoff_hz, "cutoff_hz", strict=True)
-    if cutoff >= nyquist:
-        raise ValueError(f"cutoff_hz must be below the Nyquist frequency {nyquist} Hz")
-    if order < 1:
-        raise ValueError(f"order must be >= 1, got {order}")
-    sos = butter(order, cutoff / nyquist, output="sos")
-    n = arr.shape[0] if arr.ndim else 0
-    if n <= 3 * (2 * sos.shape[0] + 1):
-        return arr.copy()
-    period = 1.0 / (cutoff * dt)  # samples per cutoff period
-    k = min(n, max(2, math.ceil(0.25 * period)))
-    start, end = _end_value(arr, k), _end_value(arr[::-1], k)
-    ramp_shape = (n,) + (1,) * (arr.ndim - 1)
-    ramp = start + (end - start) * np.linspace(0.0, 1.0, n).reshape(ramp_shape)
-    pad = np.zeros((math.ceil(period), *arr.shape[1:]))
-    padded = np.concatenate([pad, arr - ramp, pad], axis=0)
-    out = sosfiltfilt(sos, padded, axis=0, padtype=None)[pad.shape[0] : pad.shape[0] + n]
-    return np.asarray(out + ramp, dtype=float)
-
 
 # --------------------------------------------------------------------------- estimators
 
@@ -274,7 +171,7 @@ def paper_estimate(
     v: ArrayLike,
     a: ArrayLike,
     mu: float,
-    g: float = G,
+    g: float = GRAVITY,
     n_est: int | None = None,
     v_min: float = 0.02,
     peak_quantile: float | None = 0.95,
@@ -310,15 +207,15 @@ def paper_estimate(
     Raises:
         ValueError: On NaN input, inconsistent shapes or invalid parameters.
     """
-    f_arr = _forces(f)
+    f_arr = force_samples(f)
     n = f_arr.shape[0]
-    v_arr = _horizontal(v, "v", n)
-    a_arr = _horizontal(a, "a", n)
-    mu = _finite_scalar(mu, "mu")
-    g = _finite_scalar(g, "g", strict=True)
-    v_min = _finite_scalar(v_min, "v_min")
-    f_min = _finite_scalar(f_min, "f_min")
-    _check_quantile(peak_quantile, "peak_quantile")
+    v_arr = horizontal_samples(v, "v", n)
+    a_arr = horizontal_samples(a, "a", n)
+    mu = finite_scalar(mu, "mu")
+    g = finite_scalar(g, "g", strict=True)
+    v_min = finite_scalar(v_min, "v_min")
+    f_min = finite_scalar(f_min, "f_min")
+    check_quantile(peak_quantile, "peak_quantile")
     if n_est is not None and n_est < 1:
         raise ValueError(f"n_est must be >= 1 or None, got {n_est}")
 
@@ -339,7 +236,7 @@ def batch_estimate(
     v: ArrayLike,
     a: ArrayLike,
     mu: float,
-    g: float = G,
+    g: float = GRAVITY,
     v_min: float = 0.02,
     *,
     f_min: float = 1e-6,
@@ -354,8 +251,9 @@ def batch_estimate(
     (``2n`` scalar equations, one parameter); it reflects scatter, not the bias below.
 
     Noise in the acceleration inflates ``Σ φᵀφ`` and biases ``m`` low (errors in variables);
-    DESIGN.md asks that ``f``, ``v`` and ``a`` be smoothed alike (see :func:`smooth`) before
-    calling this. The signals are used as given.
+    DESIGN.md asks that ``f``, ``v`` and ``a`` be smoothed alike (see
+    :func:`~safewalk.estimation.samples.smooth`) before calling this. The signals are used as
+    given.
 
     Args:
         f: Force on the box, world frame [N], shape (N, 3).
@@ -375,15 +273,15 @@ def batch_estimate(
     Raises:
         ValueError: On NaN input, inconsistent shapes or invalid parameters.
     """
-    f_arr = _forces(f)
+    f_arr = force_samples(f)
     n = f_arr.shape[0]
-    v_arr = _horizontal(v, "v", n)
-    a_arr = _horizontal(a, "a", n)
-    mu = _finite_scalar(mu, "mu")
-    g = _finite_scalar(g, "g", strict=True)
-    v_min = _finite_scalar(v_min, "v_min")
-    f_min = _finite_scalar(f_min, "f_min")
-    _check_quantile(peak_quantile, "peak_quantile")
+    v_arr = horizontal_samples(v, "v", n)
+    a_arr = horizontal_samples(a, "a", n)
+    mu = finite_scalar(mu, "mu")
+    g = finite_scalar(g, "g", strict=True)
+    v_min = finite_scalar(v_min, "v_min")
+    f_min = finite_scalar(f_min, "f_min")
+    check_quantile(peak_quantile, "peak_quantile")
 
     sliding, vhat = _unit_velocity(v_arr, v_min)
     mask = _drop_peaks(f_arr, sliding & _force_mask(f_arr, f_min), peak_quantile)
@@ -402,7 +300,7 @@ def batch_estimate(
 
 def _intervals(dt: float | ArrayLike, n: int) -> NDArray[np.float64]:
     """(n − 1,) interval lengths from a scalar period or an array of intervals."""
-    dt_arr = _finite(dt, "dt")
+    dt_arr = finite_array(dt, "dt")
     if dt_arr.ndim == 0:
         intervals = np.full(max(n - 1, 0), float(dt_arr))
     elif dt_arr.shape == (max(n - 1, 0),):
@@ -419,7 +317,7 @@ def impulse_momentum_estimate(
     v: ArrayLike,
     dt: float | ArrayLike,
     mu: float,
-    g: float = G,
+    g: float = GRAVITY,
     v_min: float = 0.02,
     *,
     f_min: float = 1e-6,
@@ -462,14 +360,14 @@ def impulse_momentum_estimate(
     Raises:
         ValueError: On NaN input, inconsistent shapes or invalid parameters.
     """
-    f_arr = _forces(f)
+    f_arr = force_samples(f)
     n = f_arr.shape[0]
-    v_arr = _horizontal(v, "v", n)
+    v_arr = horizontal_samples(v, "v", n)
     intervals = _intervals(dt, n)
-    mu = _finite_scalar(mu, "mu")
-    g = _finite_scalar(g, "g", strict=True)
-    v_min = _finite_scalar(v_min, "v_min")
-    f_min = _finite_scalar(f_min, "f_min")
+    mu = finite_scalar(mu, "mu")
+    g = finite_scalar(g, "g", strict=True)
+    v_min = finite_scalar(v_min, "v_min")
+    f_min = finite_scalar(f_min, "f_min")
     if n_blocks < 2:
         raise ValueError(f"n_blocks must be >= 2, got {n_blocks}")
 
@@ -517,7 +415,7 @@ def static_lower_bound(
     f: ArrayLike,
     v: ArrayLike,
     mu: float,
-    g: float = G,
+    g: float = GRAVITY,
     v_still: float = 0.005,
     *,
     f_min: float = 1e-6,
@@ -547,13 +445,13 @@ def static_lower_bound(
     Raises:
         ValueError: On NaN input, inconsistent shapes or invalid parameters.
     """
-    f_arr = _forces(f)
-    v_arr = _horizontal(v, "v", f_arr.shape[0])
-    mu = _finite_scalar(mu, "mu")
-    g = _finite_scalar(g, "g", strict=True)
-    v_still = _finite_scalar(v_still, "v_still")
-    f_min = _finite_scalar(f_min, "f_min")
-    _check_quantile(quantile, "quantile")
+    f_arr = force_samples(f)
+    v_arr = horizontal_samples(v, "v", f_arr.shape[0])
+    mu = finite_scalar(mu, "mu")
+    g = finite_scalar(g, "g", strict=True)
+    v_still = finite_scalar(v_still, "v_still")
+    f_min = finite_scalar(f_min, "f_min")
+    check_quantile(quantile, "quantile")
     mask = (np.linalg.norm(v_arr, axis=1) <= v_still) & _force_mask(f_arr, f_min)
     if mu == 0.0 or not mask.any():
         return None
@@ -561,56 +459,78 @@ def static_lower_bound(
     return max(0.0, float(np.quantile(bounds, quantile)))
 
 
-# --------------------------------------------------------------------------- windows
+
+# --------------------------------------------------------------------------- registry
 
 
-@dataclass(frozen=True, eq=False)
-class ContactWindow:
-    """Samples recorded while the foot touched one box.
+class WindowEstimator(Protocol):
+    """An estimator in the form :data:`ESTIMATORS` holds: a mass from one contact window."""
 
-    Attributes:
-        t: Sample times [s], shape (N,), strictly increasing.
-        f: Estimated force on the box, world frame [N], shape (N, 3).
-        v: Box horizontal velocity [m/s], shape (N, 2) ((N, 3) input keeps x, y).
-        a: Box horizontal acceleration [m/s²], shape (N, 2), or ``None`` when not measured
-            (the estimators then differentiate ``v``).
-    """
+    def __call__(
+        self, window: ContactWindow, mu: float, g: float, v_min: float, f_min: float
+    ) -> MassEstimate:
+        """Estimate the mass of the box the window's samples were recorded on.
 
-    t: NDArray[np.float64]
-    f: NDArray[np.float64]
-    v: NDArray[np.float64]
-    a: NDArray[np.float64] | None = None
+        Args:
+            window: The samples, at least one, already smoothed if they are to be.
+            mu: Box-floor Coulomb coefficient (>= 0).
+            g: Gravitational acceleration [m/s²] (> 0).
+            v_min: Speed above which the box counts as sliding [m/s].
+            f_min: Force magnitude above which a sample counts as non-zero [N].
 
-    def __post_init__(self) -> None:
-        t = _finite(self.t, "t")
-        if t.ndim != 1:
-            raise ValueError(f"t must have shape (N,), got {t.shape}")
-        if np.any(np.diff(t) <= 0.0):
-            raise ValueError("t must be strictly increasing")
-        f = _forces(self.f)
-        if f.shape[0] != t.size:
-            raise ValueError(f"f must have shape ({t.size}, 3), got {f.shape}")
-        object.__setattr__(self, "t", t)
-        object.__setattr__(self, "f", f)
-        object.__setattr__(self, "v", _horizontal(self.v, "v", t.size))
-        if self.a is not None:
-            object.__setattr__(self, "a", _horizontal(self.a, "a", t.size))
+        Returns:
+            The estimate, its ``method`` the estimator's name.
+        """
 
-    def __len__(self) -> int:
-        return int(self.t.size)
 
-    def head(self, n: int) -> ContactWindow:
-        """The window of the first ``n`` samples (all if ``n`` exceeds the length)."""
-        a = None if self.a is None else self.a[:n]
-        return ContactWindow(self.t[:n], self.f[:n], self.v[:n], a)
+def _paper_on_window(
+    window: ContactWindow, mu: float, g: float, v_min: float, f_min: float
+) -> MassEstimate:
+    """:func:`paper_estimate` on the window's acceleration (measured or dv/dt)."""
+    a = window.acceleration()
+    if a is None:
+        return MassEstimate.unknown("paper")
+    return paper_estimate(window.f, window.v, a, mu, g, v_min=v_min, f_min=f_min)
+
+
+def _batch_on_window(
+    window: ContactWindow, mu: float, g: float, v_min: float, f_min: float
+) -> MassEstimate:
+    """:func:`batch_estimate` on the window's acceleration (measured or dv/dt)."""
+    a = window.acceleration()
+    if a is None:
+        return MassEstimate.unknown("batch")
+    return batch_estimate(window.f, window.v, a, mu, g, v_min, f_min=f_min)
+
+
+def _impulse_on_window(
+    window: ContactWindow, mu: float, g: float, v_min: float, f_min: float
+) -> MassEstimate:
+    """:func:`impulse_momentum_estimate` over the actual sample intervals (gaps skipped)."""
+    # A single sample has no interval; any positive period then finds nothing to integrate.
+    intervals = np.diff(window.t) if len(window) > 1 else 1.0
+    return impulse_momentum_estimate(window.f, window.v, intervals, mu, g, v_min, f_min=f_min)
+
+
+ESTIMATORS: Mapping[str, WindowEstimator] = MappingProxyType({
+    "paper": _paper_on_window,
+    "batch": _batch_on_window,
+    "impulse": _impulse_on_window,
+})
+"""Estimator name → its window form, in the order the results report them."""
+
+BEST_ESTIMATOR = "impulse"
+"""The estimator whose masses rank the boxes: the most accurate over the probing sweeps
+(``benchmarks/estimation_sweep.py``, seeds 0 / 1: median |relative error| 5.3 / 4.8 % against
+6.5 / 7.4 % for batch and 16.1 / 21.2 % for paper), and it needs no acceleration."""
 
 
 def estimate_from_samples(
     window: ContactWindow,
     mu: float,
-    method: Method = "batch",
+    method: str = "batch",
     *,
-    g: float = G,
+    g: float = GRAVITY,
     cutoff_hz: float | None = None,
     v_min: float = 0.02,
     v_still: float = 0.005,
@@ -618,16 +538,16 @@ def estimate_from_samples(
 ) -> MassEstimate:
     """Estimate a box's mass from a contact window with the chosen estimator.
 
-    When ``cutoff_hz`` is given, force, velocity and acceleration are smoothed alike with
-    :func:`smooth` (period: the median sample interval). Without a measured acceleration,
-    ``a`` is the derivative of ``v`` (second-order central differences on ``t``). The impulse
-    estimator integrates over the actual sample intervals, skipping recording gaps. The
-    result's ``lower_bound_kg`` is :func:`static_lower_bound` of the window's still samples.
+    When ``cutoff_hz`` is given, force, velocity and acceleration are smoothed alike
+    (:meth:`ContactWindow.smoothed`). Without a measured acceleration, ``a`` is the derivative
+    of ``v`` (:meth:`ContactWindow.acceleration`). The impulse estimator integrates over the
+    actual sample intervals, skipping recording gaps. The result's ``lower_bound_kg`` is
+    :func:`static_lower_bound` of the window's still samples.
 
     Args:
         window: The samples.
         mu: Box-floor Coulomb coefficient (>= 0).
-        method: ``"batch"`` (default), ``"paper"`` or ``"impulse"``.
+        method: A key of :data:`ESTIMATORS`.
         g: Gravitational acceleration [m/s²].
         cutoff_hz: Smoothing cutoff [Hz]; ``None`` uses the signals as recorded.
         v_min: Speed above which the box counts as sliding [m/s].
@@ -640,74 +560,13 @@ def estimate_from_samples(
     Raises:
         ValueError: On an unknown ``method`` or invalid parameters.
     """
-    if method not in ("batch", "paper", "impulse"):
-        raise ValueError(f"method must be 'batch', 'paper' or 'impulse', got {method!r}")
-    n = len(window)
-    if n == 0:
+    if method not in ESTIMATORS:
+        raise ValueError(f"method must be one of {', '.join(repr(m) for m in ESTIMATORS)}, "
+                         f"got {method!r}")
+    if len(window) == 0:
         return MassEstimate.unknown(method)
-    f, v, a = window.f, window.v, window.a
-    if cutoff_hz is not None and n > 1:
-        dt = float(np.median(np.diff(window.t)))
-        f, v = smooth(f, dt, cutoff_hz), smooth(v, dt, cutoff_hz)
-        a = None if a is None else smooth(a, dt, cutoff_hz)
-    bound = static_lower_bound(f, v, mu, g, v_still, f_min=f_min)
-    if method == "impulse":
-        intervals = np.diff(window.t) if n > 1 else 1.0
-        est = impulse_momentum_estimate(f, v, intervals, mu, g, v_min, f_min=f_min)
-    elif a is None and n < 2:
-        est = MassEstimate.unknown(method)
-    else:
-        if a is None:
-            a = np.gradient(v, window.t, axis=0)
-        if method == "paper":
-            est = paper_estimate(f, v, a, mu, g, v_min=v_min, f_min=f_min)
-        else:
-            est = batch_estimate(f, v, a, mu, g, v_min, f_min=f_min)
+    if cutoff_hz is not None:
+        window = window.smoothed(cutoff_hz)
+    bound = static_lower_bound(window.f, window.v, mu, g, v_still, f_min=f_min)
+    est = ESTIMATORS[method](window, mu, g, v_min, f_min)
     return dataclasses.replace(est, lower_bound_kg=bound)
-
-
-class Subsample(NamedTuple):
-    """An estimate from the first samples of a window (paper Fig. 5)."""
-
-    requested: int
-    """Samples asked for."""
-    used: int
-    """Samples available and used: ``min(requested, len(window))``."""
-    estimate: MassEstimate
-    """The estimate from those samples."""
-
-
-def subsample_counts(
-    window: ContactWindow,
-    mu: float,
-    counts: Sequence[int] = (1000, 2000, 3000),
-    method: Method = "batch",
-    **options: Any,
-) -> tuple[Subsample, ...]:
-    """Estimates from the first ``n`` samples of a window, for each ``n`` in ``counts``.
-
-    The paper's Fig. 5 reports the mass after 1000, 2000 and 3000 samples; a contact that
-    gave fewer samples is estimated from all it gave (``used < requested``). The counts are
-    raw window samples, whatever share of them is sliding.
-
-    Args:
-        window: The samples.
-        mu: Box-floor Coulomb coefficient.
-        counts: Sample counts (each >= 1).
-        method: Estimator, as in :func:`estimate_from_samples`.
-        **options: Forwarded to :func:`estimate_from_samples`.
-
-    Returns:
-        One :class:`Subsample` per entry of ``counts``, in order.
-
-    Raises:
-        ValueError: On a count below 1, or as :func:`estimate_from_samples`.
-    """
-    results = []
-    for requested in counts:
-        if requested < 1:
-            raise ValueError(f"counts must be >= 1, got {requested}")
-        used = min(int(requested), len(window))
-        est = estimate_from_samples(window.head(used), mu, method, **options)
-        results.append(Subsample(int(requested), used, est))
-    return tuple(results)

@@ -3,8 +3,9 @@
 Per planner tick the controller hands over its COM state, the stance pivot, the swing foot's
 tracking error and the perceived boxes (pose and twist, never mass or contact forces). This
 module forms the centroidal force estimate, detects foot–box contact, records contact windows
-per box and, when a box's probe is over, estimates its mass with the paper's estimator and the
-better ones of ``safewalk.estimation.mass``, then the priority order. Pure numpy.
+per box and, when a box's probe is over, estimates its mass with every estimator of
+``safewalk.estimation.mass.ESTIMATORS`` (the paper's and better ones), then the priority order.
+Pure numpy.
 
 Centroidal estimate (the paper's f_cm): with the H-LIP's nominal ground force
 f_ground = (m λ² (c − p)_xy, m g) — the pendulum force through the pivot p that holds the COM
@@ -39,12 +40,14 @@ from safewalk.estimation.force import (
     blend,
     centroidal_interaction_force,
 )
-from safewalk.estimation.mass import MassEstimate, estimate_from_samples
+from safewalk.estimation.mass import (
+    BEST_ESTIMATOR,
+    ESTIMATORS,
+    MassEstimate,
+    estimate_from_samples,
+)
 from safewalk.estimation.priority import PriorityOrder
-
-G = 9.81
-METHODS = ("paper", "batch", "impulse")
-BEST_METHOD = "impulse"
+from safewalk.geometry import GRAVITY
 
 
 def contact_force_from_residual(mass_matrix: np.ndarray, qacc: np.ndarray, bias: np.ndarray,
@@ -109,7 +112,7 @@ class BoxEstimates:
     @property
     def best(self) -> MassEstimate:
         """The estimate the priority order uses."""
-        return self.by_method[BEST_METHOD]
+        return self.by_method[BEST_ESTIMATOR]
 
 
 class OnlineEstimator:
@@ -193,8 +196,8 @@ class OnlineEstimator:
         box_acc = self._box_acc.update(t, box_velocities.reshape(-1)).reshape(-1, 3)
         ground = np.array([self.mass * self.lam ** 2 * (com[0] - pivot_xy[0]),
                            self.mass * self.lam ** 2 * (com[1] - pivot_xy[1]),
-                           self.mass * G])
-        self.force_cm = centroidal_interaction_force(self.mass, acc, ground, G)
+                           self.mass * GRAVITY])
+        self.force_cm = centroidal_interaction_force(self.mass, acc, ground, GRAVITY)
         if foot_jacobian is not None and pd_torque is not None:
             jjt = foot_jacobian @ foot_jacobian.T
             try:
@@ -232,7 +235,7 @@ class OnlineEstimator:
         """Estimate a box's mass from everything recorded for it, and update the priority."""
         window = self.recorder.window(box) if self.recorder.n_samples(box) else None
         by_method = {}
-        for method in METHODS:
+        for method in ESTIMATORS:
             if window is None:
                 by_method[method] = MassEstimate.unknown(method)
             else:
@@ -240,7 +243,7 @@ class OnlineEstimator:
                                                           cutoff_hz=20.0)
         self.estimates[box] = BoxEstimates(by_method)
         known = {i: (self.estimates[i].best if i in self.estimates
-                     else MassEstimate.unknown(BEST_METHOD))
+                     else MassEstimate.unknown(BEST_ESTIMATOR))
                  for i in range(len(self.frictions))}
         self.order = self.priority.update(known)
         return self.estimates[box]
