@@ -20,6 +20,7 @@ from safewalk.gait.hlip import (
     predict_preimpact,
     spectral_radius,
 )
+from safewalk.geometry import GRAVITY
 
 # The DESIGN §4 reference gait.
 REF = HlipModel(z0=0.75, t_ssp=0.35, t_dsp=0.05)
@@ -68,7 +69,7 @@ def test_model_accepts_zero_dsp():
 
 
 def test_model_derived_quantities():
-    assert REF.lam == pytest.approx(math.sqrt(9.81 / 0.75))
+    assert REF.lam == pytest.approx(math.sqrt(GRAVITY / 0.75))
     assert REF.lam == pytest.approx(3.617, abs=5e-4)  # DESIGN §4 oracle
     assert REF.step_period == pytest.approx(0.40)
 

@@ -27,6 +27,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from safewalk.geometry import GRAVITY
+
 FloatArray = NDArray[np.float64]
 # lip_flow returns floats for scalar inputs and arrays otherwise.
 FloatOrArray = float | FloatArray
@@ -52,7 +54,7 @@ class HlipModel:
     z0: float
     t_ssp: float
     t_dsp: float = 0.0
-    g: float = 9.81
+    g: float = GRAVITY
 
     def __post_init__(self) -> None:
         for name in ("z0", "t_ssp", "g"):
