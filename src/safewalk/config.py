@@ -9,7 +9,7 @@ validates a user's table against these dataclasses generically (unknown keys, ty
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, get_args
 
 from safewalk.safety.filters import FILTERS
 
@@ -395,7 +395,9 @@ class SafetyConfig:
 
 
 DOB_KINDS = ("off", "paper", "state")
-DOB_HOLDS = ("velocity", "speed")
+DobHold = Literal["velocity", "speed"]
+"""What the state DOB's correction keeps (``DobConfig.hold``)."""
+DOB_HOLDS: tuple[DobHold, ...] = get_args(DobHold)
 DOB_STEP_INPUTS = ("measured", "commanded")
 
 
@@ -415,6 +417,10 @@ class DobConfig:
             ``"state"`` (state-space estimator with orbit shift, ``StateDob``) or ``"off"``.
         cutoff_hz: Q-filter cutoff of each first-order section [Hz]; in (0, 1/(2T)) with the
             step period T = ``hlip.t_ssp`` + ``hlip.t_dsp`` (checked while a kind is set).
+            With the default order, 0.4 Hz on the shipped gait keeps the state DOB's closed
+            loop stable for z0 and T_SSP both within ±35 % of nominal (the 2-D mismatch sweep
+            of ``python -m safewalk.analysis.dob_stability``) while rejecting a constant
+            disturbance to 10 % in about 6 steps (about 2 s).
         order: Q-filter order n >= 1 [-] (the relative degree of the step-to-step plant).
         hold: For ``"state"``: ``"velocity"`` (the step cancels the matched part, the
             pre-impact velocity is kept) or ``"speed"`` (the mean step is kept, the whole
@@ -431,7 +437,7 @@ class DobConfig:
     kind: Literal["off", "paper", "state"] = "state"
     cutoff_hz: float = 0.4
     order: int = 2
-    hold: Literal["velocity", "speed"] = "velocity"
+    hold: DobHold = "velocity"
     step_input: Literal["measured", "commanded"] = "measured"
 
     def __post_init__(self) -> None:
