@@ -10,6 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog, minimize
 
+from safewalk.config import SafetyConfig
 from safewalk.safety.cbf import DiskBarrier, barrier_constraint
 from safewalk.safety.filters import (
     HardFilter,
@@ -323,6 +324,12 @@ def test_paper_filter_intermediate_input_when_secondary_infeasible(secondary, u_
 def test_paper_filter_rejects_more_than_two_levels():
     with pytest.raises(ValueError, match="at most 2"):
         PaperFilter(1.0, 1.0)(np.zeros(4), (0.0, 0.0), [[], [], []])
+
+
+def test_paper_filter_takes_its_weight_from_the_config():
+    filt = PaperFilter.from_config(SafetyConfig(weight=0.25, accel_max=0.8, k_brake=3.0))
+    assert (filt.weight, filt.k_brake) == (0.25, 3.0)
+    np.testing.assert_array_equal(filt.u_max, (0.8, 0.8))
 
 
 def test_toy_far_inactive_secondary_paper_freezes_motion_along_its_gradient():
