@@ -5,11 +5,11 @@ import dataclasses
 import json
 import logging
 
+import daqp
 import numpy as np
 import pytest
 
 import safewalk.estimation.interaction as interaction_module
-import safewalk.safety.filter as filter_module
 import safewalk.wbc.whole_body as whole_body_module
 from safewalk.behaviour.navigation import Navigator
 from safewalk.behaviour.probe import ProbePlanner
@@ -180,13 +180,13 @@ def test_fall_is_named_with_its_reason(caplog):
 
 
 def test_unsolvable_qp_degrades_to_the_brake(monkeypatch, caplog, probing_done):
-    solve = filter_module.daqp.solve
+    solve = daqp.solve
 
     def failing(*args):
         x, fval, _, info = solve(*args)
         return x, fval, -4, info  # "iteration limit": the filter must not trust x
 
-    monkeypatch.setattr(filter_module.daqp, "solve", failing)
+    monkeypatch.setattr(daqp, "solve", failing)
     # Without probing the planner reaches the boxes (and needs QPs) by about 5 s.
     summary, lines = run_logged(caplog, Episode(paper(8.0), method="cbf"))
     assert summary["status"] in ("timeout", "reached") and summary["fault"] is None

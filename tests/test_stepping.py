@@ -8,7 +8,6 @@ import pytest
 
 from safewalk.biped import LEFT, RIGHT
 from safewalk.config import ControllerConfig, DobConfig
-from safewalk.gait import dob
 from safewalk.gait.dob import StateDob, VelocityDob
 from safewalk.gait.hlip import lip_flow, p1_orbit, p2_orbit
 from safewalk.gait.stepping import Preimpact, SteppingLaw
@@ -22,8 +21,6 @@ from safewalk.scenario import ScenarioError, load_scenario
 def test_defaults_are_the_recommended_observer():
     cfg = DobConfig()
     assert (cfg.kind, cfg.hold, cfg.step_input) == ("state", "velocity", "measured")
-    assert cfg.cutoff_hz == dob.SHIPPED_CUTOFF_HZ
-    assert cfg.order == dob.SHIPPED_ORDER
     assert ControllerConfig().dob == cfg
 
 

@@ -17,7 +17,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from safewalk.biped import Biped
-from safewalk.estimation.mass import ContactWindow
 from safewalk.estimation.online import (
     BoxEstimates,
     DerivativeFilter,
@@ -25,6 +24,7 @@ from safewalk.estimation.online import (
     RobotSignals,
     contact_force_from_residual,
 )
+from safewalk.estimation.samples import ContactWindow
 from safewalk.percepts import BoxView
 
 ACCELERATION_CUTOFF_HZ = 40.0

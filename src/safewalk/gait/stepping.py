@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from safewalk.biped import LEFT
 from safewalk.config import DobConfig, HlipConfig
-from safewalk.gait.dob import StateDob, StepObserver, VelocityDob
+from safewalk.gait.dob import StepObserver, make_observer
 from safewalk.gait.hlip import HlipModel, StepPlanner, lqr_gain, p1_orbit, p2_orbit
 from safewalk.geometry import HeadingFrame
 
@@ -83,8 +83,8 @@ class SteppingLaw:
         self.dob = dob if dob is not None and dob.kind != "off" else None
         self.observers: tuple[StepObserver, StepObserver] | None = None
         if self.dob is not None:
-            self.observers = (_make_observer(self.dob, self.model, self.gain),
-                              _make_observer(self.dob, self.model, self.gain))
+            self.observers = (make_observer(self.dob, self.model, self.gain),
+                              make_observer(self.dob, self.model, self.gain))
         # Orbits are linear in (velocity, width): tabulate the unit responses once instead of
         # solving the 2x2 fixed-point systems every tick.
         self._p1_unit = p1_orbit(self.model, 1.0)[0]
@@ -253,9 +253,3 @@ class SteppingLaw:
                                       -hc.speed_gain_max, hc.speed_gain_max)
         self._previous_start = self._step_start
 
-
-def _make_observer(config: DobConfig, model: HlipModel, gain: np.ndarray) -> StepObserver:
-    """``VelocityDob`` for kind ``"paper"``, ``StateDob`` for ``"state"``."""
-    if config.kind == "paper":
-        return VelocityDob(model, config.cutoff_hz, config.order)
-    return StateDob(model, gain, config.cutoff_hz, config.order, config.hold)

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from safewalk.biped import Biped
+from safewalk.geometry import yaw_quat
 from safewalk.robots import DEFAULT_ROBOT, RobotLayout, RobotModel, robot_model
 from safewalk.scenario import Obstacle
 
@@ -81,7 +82,7 @@ class Scene:
         qpos[len(qpos) - 7 * len(self.box_bodies):] = self.model.qpos0[
             len(qpos) - 7 * len(self.box_bodies):]
         qpos[0:2] = start
-        qpos[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        qpos[3:7] = yaw_quat(yaw)
         return qpos
 
 
@@ -109,7 +110,7 @@ def build_scene(boxes: Sequence[BoxSpec] = (), timestep: float = 0.0005,
     for box in boxes:
         _add_box(spec, box, entry.obstacle_bits)
     qpos = np.concatenate([home_qpos] + [
-        np.array([*b.position, b.size[2] / 2, np.cos(b.yaw / 2), 0.0, 0.0, np.sin(b.yaw / 2)])
+        np.array([*b.position, b.size[2] / 2, *yaw_quat(b.yaw)])
         for b in boxes
     ])
     spec.add_key(name=entry.home_keyframe, qpos=qpos)
@@ -125,7 +126,7 @@ def _add_box(spec: mujoco.MjSpec, box: BoxSpec, collision_bits: int) -> None:
     """
     body = spec.worldbody.add_body(name=f"box-{box.name}",
                                    pos=[*box.position, box.size[2] / 2],
-                                   quat=[np.cos(box.yaw / 2), 0.0, 0.0, np.sin(box.yaw / 2)])
+                                   quat=yaw_quat(box.yaw))
     body.add_freejoint(name=f"box-{box.name}")
     half = np.asarray(box.size) / 2
     body.add_geom(name=f"box-{box.name}", type=mujoco.mjtGeom.mjGEOM_BOX, size=half,
