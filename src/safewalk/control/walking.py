@@ -101,9 +101,13 @@ class WalkingController:
     def step(self, data: mujoco.MjData) -> None:
         """One simulation step: a control tick every ``control_every`` steps, the PD always."""
         if self._tick % self.control_every == 0:
-            self._control_tick(data)
+            self.tick(data)
             self._t_tick = data.time
         self._tick += 1
+        self.actuate(data)
+
+    def actuate(self, data: mujoco.MjData) -> None:
+        """Joint PD on the motors' measured state, clipped at the motor limits (``data.ctrl``)."""
         targets, robot = self._targets, self.robot
         self.saturated = joint_pd_nb(
             targets.kp, targets.kd, targets.q_des, targets.qdot_des, data.time - self._t_tick,
@@ -121,7 +125,8 @@ class WalkingController:
         require_finite("perception", "box velocities [m/s]", boxes.velocities)
         return boxes
 
-    def _control_tick(self, data: mujoco.MjData) -> None:
+    def tick(self, data: mujoco.MjData) -> None:
+        """One control tick (the stages in order, module docstring); sets ``record``."""
         if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
             raise ControlFault("physics", f"non-finite robot state at t = {data.time:.4f} s")
         self._data = data

@@ -96,6 +96,9 @@ class Episode:
         self._floor = self.model.geom(FLOOR_GEOM).id
         # Called with the data after every step (kinematics computed), e.g. a video recorder.
         self.on_step: Callable[[mujoco.MjData], None] | None = None
+        # The two halves of a physics step, as attributes so that a profiler can time them.
+        self._step1 = mujoco.mj_step1
+        self._step2 = mujoco.mj_step2
 
     @property
     def metrics(self) -> Any:
@@ -153,7 +156,8 @@ class Episode:
         # MuJoCo's own warnings go to the log, not to stdout and MUJOCO_LOG.TXT in the cwd.
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(lambda text: _LOG.warning("MuJoCo: %s", text.strip()))
-        mujoco.mj_step1(m, d)
+        step1, step2 = self._step1, self._step2
+        step1(m, d)
         ctrl.reset(d)
         on_step = self.on_step
         try:
@@ -161,7 +165,7 @@ class Episode:
                 push = self._push_force(d.time)
                 d.xfrc_applied[pelvis, :3] = push
                 ctrl.step(d)
-                mujoco.mj_step2(m, d)
+                step2(m, d)
                 account.update(tick, ctrl.record, ctrl.tau, ctrl.saturated, push)
                 reached = account.metrics.reached_time
                 if stop_after is not None and reached is not None and (
@@ -180,7 +184,7 @@ class Episode:
                         status = "fell"
                         break
                     checked = float(d.time)
-                mujoco.mj_step1(m, d)
+                step1(m, d)
                 if on_step is not None:
                     # After mj_step1, so xpos/xmat match the new qpos (what a renderer draws).
                     on_step(d)
