@@ -1,0 +1,192 @@
+"""The one scenario loader: a built-in name or a TOML file, ``--set`` overrides, strict binding.
+
+Loading goes source → TOML document → overrides → binder → located error. A
+:class:`Document` is the middle of that pipeline: the parsed table with the overrides applied,
+and what is needed to place an error in it. :func:`load_scenario` binds the whole document to a
+:class:`~safewalk.scenario.schema.Scenario`; the sweep loader
+(:mod:`safewalk.scenario.randomize`) binds its ``[randomize]`` table from the same document.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomllib
+
+from safewalk.scenario.binder import build
+from safewalk.scenario.errors import KeyPath, ScenarioError
+from safewalk.scenario.overrides import apply_overrides, locate
+from safewalk.scenario.schema import Scenario
+
+__all__ = ["Document", "builtin_names", "load_scenario", "looks_like_path", "read_document",
+           "scenario_from_dict"]
+
+
+def _scenario_dir() -> Any:
+    return resources.files("safewalk").joinpath("scenarios")
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios (the ``.toml`` files shipped in ``safewalk/scenarios``)."""
+    return sorted(
+        entry.name.removesuffix(".toml")
+        for entry in _scenario_dir().iterdir()
+        if entry.name.endswith(".toml")
+    )
+
+
+def looks_like_path(name_or_path: str) -> bool:
+    """Whether a SCENARIO argument is a file path (ends in ``.toml`` or has a separator)."""
+    return name_or_path.endswith(".toml") or "/" in name_or_path or "\\" in name_or_path
+
+
+def _read_source(name_or_path: str) -> tuple[str, str]:
+    """Return (source label, TOML text) for a built-in name or a file path."""
+    if not looks_like_path(name_or_path):
+        names = builtin_names()
+        if name_or_path not in names:
+            raise ScenarioError(
+                f"unknown scenario {name_or_path!r}; built-in scenarios: {', '.join(names)} "
+                "(or give a path to a .toml file)"
+            )
+        text = _scenario_dir().joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
+        return f"builtin:{name_or_path}", text
+    path = Path(name_or_path)
+    if not path.is_file():
+        what = "is a directory, not a file" if path.is_dir() else "not found"
+        raise ScenarioError(f"scenario file {what}: {path}")
+    try:
+        return str(path), path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"cannot read scenario file {path}: {err}") from None
+
+
+def _parse_toml(text: str, source: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        # tomllib's message ends with "(at line L, column C)": move the line into the prefix.
+        message = str(err)
+        match = re.search(r"\(at line (\d+), column (\d+)\)$", message)
+        line = int(match.group(1)) if match else None
+        if match:
+            message = f"{message[: match.start()].rstrip()} (column {match.group(2)})"
+        raise ScenarioError(f"invalid TOML: {message}", source=source, line=line) from None
+
+
+def _deepcopy(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _deepcopy(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_deepcopy(v) for v in value]
+    return value
+
+
+@dataclass(frozen=True)
+class Document:
+    """A scenario document with its ``--set`` overrides applied, ready to bind.
+
+    Attributes:
+        source: File path, ``builtin:NAME`` or the label of a table given in Python.
+        text: The file's TOML text, for error lines ("" when there is no file).
+        raw: The parsed table after the overrides (the document's own copy).
+        applied: The key path each override set, and its text, in order.
+    """
+
+    source: str
+    text: str
+    raw: dict[str, Any]
+    applied: tuple[tuple[KeyPath, str], ...]
+
+    def bind(self, cls: type, table: object, path: KeyPath, **extra: object) -> Any:
+        """Build the dataclass ``cls`` from a table of this document (see ``binder.build``).
+
+        Args:
+            cls: The dataclass.
+            table: The table, ``raw`` or a part of it.
+            path: Key path of ``table`` inside ``raw``.
+            **extra: Fields that are not TOML keys.
+
+        Returns:
+            The instance.
+
+        Raises:
+            ScenarioError: The first problem, with this document's source, line and key.
+        """
+        try:
+            return build(cls, table, path, **extra)
+        except ScenarioError as err:
+            raise self.locate(err) from None
+
+    def locate(self, err: ScenarioError) -> ScenarioError:
+        """The error placed in this document: source, line, display key, ``--set`` notes."""
+        return locate(err, self.raw, self.text, self.source, self.applied)
+
+
+def read_document(name_or_path: str, overrides: Sequence[str] = ()) -> Document:
+    """Read a built-in scenario or a TOML file and apply ``--set`` overrides to it.
+
+    Args:
+        name_or_path: Built-in name or path (see :func:`looks_like_path`).
+        overrides: ``KEY=VALUE`` strings, applied in order.
+
+    Returns:
+        The document, not yet validated.
+
+    Raises:
+        ScenarioError: Unknown name, missing or unreadable file, TOML syntax error (with its
+            line), or a malformed override.
+    """
+    source, text = _read_source(name_or_path)
+    raw = _parse_toml(text, source)
+    return Document(source, text, raw, tuple(apply_overrides(raw, overrides)))
+
+
+def scenario_from_dict(
+    data: Mapping[str, Any], *, source: str = "<dict>", overrides: Sequence[str] = ()
+) -> Scenario:
+    """Validate a scenario given as a table (the parsed TOML document).
+
+    Args:
+        data: The table; it is not modified.
+        source: Label used in error messages and stored as ``Scenario.source``.
+        overrides: ``KEY=VALUE`` strings applied in order before validation.
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        ScenarioError: The first problem found.
+    """
+    raw = _deepcopy(data)
+    document = Document(source, "", raw, tuple(apply_overrides(raw, overrides)))
+    return document.bind(Scenario, raw, (), source=source)
+
+
+def load_scenario(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
+    """Load and validate a built-in scenario or a TOML file, with ``--set`` overrides.
+
+    ``name_or_path`` is a path when it ends in ``.toml`` or contains a path separator, and a
+    built-in name otherwise (see :func:`builtin_names`).
+
+    Args:
+        name_or_path: Built-in name (``paper``) or path to a TOML file.
+        overrides: ``KEY=VALUE`` strings, applied in order to the raw table before validation.
+            VALUE is parsed as TOML (``goal=[2.0,1.5]``, ``duration_s=10``); text that is not
+            valid TOML is taken as a string (``name=foo``). Dotted keys reach into tables and
+            into obstacles by name (``obstacles.heavy.mass_kg=20``) and pushes by index.
+
+    Returns:
+        The validated scenario, with ``source`` set to the file path or ``builtin:NAME``.
+
+    Raises:
+        ScenarioError: Unknown name, missing file, TOML syntax error or invalid value; the
+            message names the source, line, key and what was expected.
+    """
+    document = read_document(name_or_path, overrides)
+    return document.bind(Scenario, document.raw, (), source=document.source)
