@@ -7,22 +7,19 @@ import signal
 import subprocess
 import sys
 import time
-from importlib import resources
 
 import pytest
 from scipy.stats import binomtest
 
 from safewalk.cli import main
-from safewalk.scenario import ScenarioError, load_scenario
+from safewalk.scenario import Randomization, ScenarioError, load_scenario, load_sweep_scenario
 from safewalk.sweep import (
     EPISODES_FILE,
     SWEEP_FILE,
     WALL_TIME_FIELDS,
-    Randomization,
     SweepError,
     draw_episode,
     episode_seed,
-    load_sweep_scenario,
     read_records,
     run_sweep,
     summarize,
@@ -134,55 +131,6 @@ def test_pushes_are_drawn_in_range():
         assert params["push"]["force_n"] == list(push.force_n)
     with pytest.raises(ScenarioError, match=r"randomize\.push_start_s"):
         spec.check(dataclasses.replace(base, duration_s=2.5))
-
-
-# --------------------------------------------------------------------------------------------
-# The [randomize] table
-# --------------------------------------------------------------------------------------------
-
-
-def scenario_file(tmp_path, table):
-    paper = resources.files("safewalk").joinpath("scenarios/paper.toml").read_text()
-    path = tmp_path / "swept.toml"
-    path.write_text(paper + "\n[randomize]\n" + table)
-    return path
-
-
-def test_randomize_table_is_read(tmp_path):
-    path = scenario_file(tmp_path, "mass_kg = [5, 20]\nshuffle_positions = false\n")
-    scenario, spec = load_sweep_scenario(str(path), ["randomize.friction=[0.4,0.5]",
-                                                     "duration_s=3"])
-    assert spec == Randomization(mass_kg=(5.0, 20.0), shuffle_positions=False,
-                                 friction=(0.4, 0.5))
-    assert scenario.duration_s == 3.0 and scenario.source == str(path)
-    assert load_sweep_scenario("paper")[1] == Randomization()
-
-
-@pytest.mark.parametrize(("table", "sets", "expected"), [
-    ("mas_kg = [5, 20]\n", [], r"swept.toml:\d+: randomize.mas_kg: unknown key; did you mean "
-                               "'mass_kg'"),
-    ("mass_kg = 5\n", [], r"swept.toml:\d+: randomize.mass_kg: expected an array \[low, high\]"),
-    ("mass_kg = [20, 5]\n", [], r"randomize.mass_kg: expected low <= high"),
-    ("friction = [0.3, 3.0]\n", [], r"randomize.friction: expected a value in \[0, 2\]"),
-    ("shuffle_positions = 1\n", [], r"randomize.shuffle_positions: expected a boolean"),
-    ("min_mass_ratio = 20\n", [], r"randomize.min_mass_ratio: expected a ratio below"),
-    ("", ["randomize.yaw_jiter_deg=3"], r"--set: randomize.yaw_jiter_deg: unknown key; did "
-                                        "you mean 'yaw_jitter_deg'"),
-    ("push_probability = 0.5\n", ["duration_s=5"], r"randomize.push_start_s: pushes may start"),
-])
-def test_bad_randomize_values_name_the_key(tmp_path, table, sets, expected):
-    path = scenario_file(tmp_path, table)
-    with pytest.raises(ScenarioError, match=expected):
-        load_sweep_scenario(str(path), sets)
-
-
-def test_bad_randomize_key_on_the_command_line(capsys, tmp_path):
-    line = one_error_line(capsys, 2, ["sweep", "paper", "--n", "2", "--method", "baseline",
-                                      "--out", str(tmp_path), "--set", "randomize.mas_kg=[1,2]"])
-    assert "did you mean 'mass_kg'" in line
-    line = one_error_line(capsys, 2, ["sweep", "paper", "--n", "2", "--method", "baseline",
-                                      "--out", str(tmp_path), "--ray-address", "auto"])
-    assert "--backend ray" in line
 
 
 # --------------------------------------------------------------------------------------------

@@ -53,6 +53,7 @@ from safewalk.scenario import (
     ScenarioError,
     builtin_names,
     load_scenario,
+    load_sweep_scenario,
     scenario_to_toml,
 )
 
@@ -440,7 +441,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.ray_address is not None and args.backend != "ray":
         raise _UsageError("argument --ray-address: only with --backend ray")
-    scenario, randomization = sweep.load_sweep_scenario(args.scenario, args.set)
+    scenario, randomization = load_sweep_scenario(args.scenario, args.set)
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
@@ -469,7 +470,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         "sweep", help="Monte Carlo sweep: randomised episodes of a scenario, every method on "
         "the same draws, with a report",
         description="What is drawn comes from the scenario file's optional [randomize] table "
-        "(see safewalk.sweep.Randomization); --set randomize.KEY=VALUE changes it too.")
+        "(see safewalk.scenario.Randomization); --set randomize.KEY=VALUE changes it too.")
     _add_scenario_arguments(parser)
     parser.add_argument("--n", type=_positive_int, required=True, metavar="N",
                         help="number of randomised episodes (draws)")

@@ -5,14 +5,9 @@
 alone fixes both the draw (:func:`draw_episode`) and the episode's own randomness, and every
 method runs on it, so methods are compared on identical worlds.
 
-What is drawn, and from which ranges, is a :class:`Randomization`: its defaults, changed by an
-optional ``[randomize]`` table of the scenario file and by ``--set randomize.KEY=VALUE``::
-
-    [randomize]
-    mass_kg = [2.0, 30.0]      # box masses, uniform [kg] ...
-    min_mass_ratio = 1.5       # ... with the heaviest >= 1.5 x every other box
-    friction = [0.3, 0.6]      # box-floor Coulomb coefficient, uniform per box
-    push_probability = 0.5     # chance of one horizontal pelvis push per episode
+What is drawn, and from which ranges, is a :class:`safewalk.scenario.Randomization`, read
+from the scenario file's optional ``[randomize]`` table and ``--set randomize.KEY=VALUE`` by
+:func:`safewalk.scenario.load_sweep_scenario`.
 
 Output directory::
 
@@ -48,7 +43,6 @@ are pure Python and NumPy.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import fcntl
 import io
 import json
@@ -57,14 +51,12 @@ import math
 import multiprocessing
 import multiprocessing.connection
 import os
-import re
 import signal
 import statistics
 import sys
 import threading
-import typing
 from collections import Counter, deque
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent import futures
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,24 +64,14 @@ from types import FrameType, TracebackType
 from typing import Any, Literal, Protocol
 
 import numpy as np
-import tomllib
 
 from safewalk.io import atomic_write_bytes, atomic_write_json, atomic_write_text, to_json_ready
 from safewalk.scenario import (
-    MAX_BOX_MASS_KG,
-    MAX_DURATION_S,
-    MAX_FRICTION,
-    MAX_POSITION_NOISE_M,
-    MAX_PUSH_FORCE_N,
-    MAX_VELOCITY_NOISE_MPS,
-    MAX_YAW_NOISE_RAD,
     Perception,
     Push,
+    Randomization,
     Scenario,
     ScenarioError,
-    load_scenario,
-    looks_like_path,
-    scenario_from_dict,
     scenario_to_dict,
 )
 
@@ -98,12 +80,10 @@ __all__ = [
     "EPISODES_FILE",
     "SWEEP_FILE",
     "WALL_TIME_FIELDS",
-    "Randomization",
     "SweepError",
     "SweepResult",
     "draw_episode",
     "episode_seed",
-    "load_sweep_scenario",
     "read_records",
     "run_sweep",
     "summarize",
@@ -139,279 +119,8 @@ class SweepError(ValueError):
 
 
 # ---------------------------------------------------------------------------------------------
-# Randomisation
+# Draws
 # ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Randomization:
-    """What a sweep draws for each episode, and from which ranges (all uniform).
-
-    Ranges are ``(low, high)`` pairs; a jitter ``j`` is uniform in ``[-j, j]``.
-
-    Attributes:
-        mass_kg: Range of every box's mass [kg]. The draws are dealt out in the order of the
-            base scenario's masses, so its heaviest box (``heavy`` of ``paper``) stays the
-            heaviest.
-        min_mass_ratio: The heaviest box weighs at least this times every other box [-];
-            draws that break it are redrawn.
-        shuffle_positions: Put the boxes' positions in a random order (for two boxes: which
-            side the heavier one is on).
-        position_jitter_m: Jitter of each box centre's x and y [m].
-        yaw_jitter_deg: Jitter of each box's yaw [deg].
-        friction: Range of each box's box-floor Coulomb coefficient [-].
-        noise_level: Range of the perception noise level ℓ [-]; the drawn perception noise is
-            the scenario's ``[perception]`` plus ℓ times the three reference deviations below.
-        position_noise_m: Box position noise at ℓ = 1 (standard deviation) [m].
-        velocity_noise_mps: Box velocity noise at ℓ = 1 [m/s].
-        yaw_noise_deg: Box yaw noise at ℓ = 1 [deg].
-        push_probability: Chance of one extra horizontal pelvis push in an episode [-].
-        push_force_n: Range of the push's magnitude [N]; its direction is uniform.
-        push_start_s: Range of the push's start time [s].
-        push_duration_s: Length of the push [s].
-        start_jitter_m: Jitter of the start position's x and y [m].
-        start_yaw_jitter_deg: Jitter of the start heading [deg].
-    """
-
-    mass_kg: tuple[float, float] = (2.0, 30.0)
-    min_mass_ratio: float = 1.5
-    shuffle_positions: bool = True
-    position_jitter_m: float = 0.05
-    yaw_jitter_deg: float = 10.0
-    friction: tuple[float, float] = (0.3, 0.6)
-    noise_level: tuple[float, float] = (0.0, 1.0)
-    position_noise_m: float = 0.01
-    velocity_noise_mps: float = 0.05
-    yaw_noise_deg: float = 1.0
-    push_probability: float = 0.0
-    push_force_n: tuple[float, float] = (20.0, 80.0)
-    push_start_s: tuple[float, float] = (1.0, 10.0)
-    push_duration_s: float = 0.2
-    start_jitter_m: float = 0.02
-    start_yaw_jitter_deg: float = 2.0
-
-    def __post_init__(self) -> None:
-        _check_range("mass_kg", self.mass_kg, 0.0, MAX_BOX_MASS_KG, "kg", open_low=True)
-        _check_number("min_mass_ratio", self.min_mass_ratio, 1.0, math.inf, "")
-        low, high = self.mass_kg
-        if self.min_mass_ratio > 1.0 and not high > self.min_mass_ratio * low:
-            raise ScenarioError(
-                f"expected a ratio below max / min of randomize.mass_kg = {high / low:.4g}, "
-                f"got {self.min_mass_ratio!r}",
-                key="randomize.min_mass_ratio",
-            )
-        _check_number("position_jitter_m", self.position_jitter_m, 0.0, 1.0, "m")
-        _check_number("yaw_jitter_deg", self.yaw_jitter_deg, 0.0, 180.0, "deg")
-        _check_range("friction", self.friction, 0.0, MAX_FRICTION, "")
-        _check_range("noise_level", self.noise_level, 0.0, math.inf, "")
-        _check_number("position_noise_m", self.position_noise_m, 0.0, MAX_POSITION_NOISE_M, "m")
-        _check_number("velocity_noise_mps", self.velocity_noise_mps, 0.0,
-                      MAX_VELOCITY_NOISE_MPS, "m/s")
-        _check_number("yaw_noise_deg", self.yaw_noise_deg, 0.0, 180.0, "deg")
-        _check_number("push_probability", self.push_probability, 0.0, 1.0, "")
-        _check_range("push_force_n", self.push_force_n, 0.0, MAX_PUSH_FORCE_N, "N")
-        _check_range("push_start_s", self.push_start_s, 0.0, MAX_DURATION_S, "s")
-        _check_number("push_duration_s", self.push_duration_s, 0.0, MAX_DURATION_S, "s",
-                      open_low=True)
-        _check_number("start_jitter_m", self.start_jitter_m, 0.0, 1.0, "m")
-        _check_number("start_yaw_jitter_deg", self.start_yaw_jitter_deg, 0.0, 180.0, "deg")
-
-    def check(self, scenario: Scenario) -> None:
-        """Check the ranges against a base scenario (limits that depend on it).
-
-        Args:
-            scenario: The sweep's base scenario.
-
-        Raises:
-            ScenarioError: A push could start after the scenario ends, or the noise could
-                exceed the perception limits.
-        """
-        if self.push_probability > 0.0 and self.push_start_s[1] >= scenario.duration_s:
-            raise ScenarioError(
-                f"pushes may start up to {self.push_start_s[1]:g} s, after the scenario ends "
-                f"(duration_s = {scenario.duration_s:g}); lower it or set push_probability = 0",
-                key="randomize.push_start_s",
-            )
-        level = self.noise_level[1]
-        base = scenario.perception
-        for name, total, limit in (
-            ("position_noise_m", base.position_noise_m + level * self.position_noise_m,
-             MAX_POSITION_NOISE_M),
-            ("velocity_noise_mps", base.velocity_noise_mps + level * self.velocity_noise_mps,
-             MAX_VELOCITY_NOISE_MPS),
-            ("yaw_noise_deg", base.yaw_noise_rad + level * math.radians(self.yaw_noise_deg),
-             MAX_YAW_NOISE_RAD),
-        ):
-            if total > limit:
-                raise ScenarioError(
-                    f"at the highest noise level {level:g} the perception noise "
-                    f"({name}) would exceed its limit {limit:.4g}",
-                    key="randomize.noise_level",
-                )
-
-
-def _check_number(name: str, value: float, low: float, high: float, unit: str,
-                  open_low: bool = False) -> None:
-    above = value > low if open_low else value >= low
-    if not (math.isfinite(value) and above and value <= high):
-        bracket = "(" if open_low else "["
-        top = "" if math.isinf(high) else f"{high:g}"
-        what = f"in {bracket}{low:g}, {top}]" if top else f"{'>' if open_low else '>='} {low:g}"
-        raise ScenarioError(f"expected a value {what}{' ' + unit if unit else ''}, "
-                            f"got {value!r}", key=f"randomize.{name}")
-
-
-def _check_range(name: str, value: tuple[float, float], low: float, high: float, unit: str,
-                 open_low: bool = False) -> None:
-    if len(value) != 2:
-        raise ScenarioError(f"expected [low, high], got {list(value)}", key=f"randomize.{name}")
-    for bound in value:
-        _check_number(name, bound, low, high, unit, open_low)
-    if value[0] > value[1]:
-        raise ScenarioError(f"expected low <= high, got {list(value)}", key=f"randomize.{name}")
-
-
-def _describe(value: object) -> str:
-    kind = {bool: "a boolean", str: "a string", int: "an integer", float: "a number",
-            list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
-    return f"{value!r} ({kind})"
-
-
-def _coerce(tp: Any, value: object, key: str) -> object:
-    """Check a TOML value against a Randomization field type: float, bool or a float pair."""
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"expected a boolean (true/false), got {_describe(value)}",
-                                key=key)
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"expected a number, got {_describe(value)}", key=key)
-        return float(value)
-    if not isinstance(value, list) or len(value) != 2:
-        raise ScenarioError(f"expected an array [low, high], got {_describe(value)}", key=key)
-    return tuple(_coerce(float, item, key) for item in value)
-
-
-def _randomization_from_table(table: Mapping[str, Any],
-                              where: Callable[[str], tuple[str | None, int | None]],
-                              ) -> Randomization:
-    """Build a Randomization from a ``[randomize]`` table; ``where(key)`` gives source, line."""
-    hints = typing.get_type_hints(Randomization)
-    names = [f.name for f in dataclasses.fields(Randomization)]
-    kwargs: dict[str, object] = {}
-    try:
-        for key, value in table.items():
-            if key not in hints:
-                close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
-                hint = (f"did you mean {close[0]!r}?" if close
-                        else f"expected one of: {', '.join(names)}")
-                raise ScenarioError(f"unknown key; {hint}", key=f"randomize.{key}")
-            kwargs[key] = _coerce(hints[key], value, f"randomize.{key}")
-        return Randomization(**kwargs)  # type: ignore[arg-type]
-    except ScenarioError as err:
-        source, line = where((err.key or "").removeprefix("randomize."))
-        raise ScenarioError(err.message, key=err.key, source=source, line=line) from None
-
-
-_TABLE_HEADER = re.compile(r"^\s*\[")
-_RANDOMIZE_HEADER = re.compile(r"^\s*\[\s*randomize\s*\]\s*(#.*)?$")
-_KEY_LINE = re.compile(r"^\s*([A-Za-z0-9_-]+)\s*=")
-
-
-def _randomize_lines(text: str) -> dict[str, int]:
-    """Line of each ``key =`` inside the ``[randomize]`` table (best effort, for errors)."""
-    lines: dict[str, int] = {}
-    inside = False
-    for number, line in enumerate(text.splitlines(), start=1):
-        if _TABLE_HEADER.match(line):
-            inside = bool(_RANDOMIZE_HEADER.match(line))
-            if inside:
-                lines.setdefault("", number)
-            continue
-        key = _KEY_LINE.match(line)
-        if inside and key:
-            lines.setdefault(key.group(1), number)
-    return lines
-
-
-def _parse_set_value(text: str) -> object:
-    """A ``--set`` value: a TOML value, else the text itself (as the scenario loader does)."""
-    try:
-        parsed = tomllib.loads(f"v = {text}")
-    except tomllib.TOMLDecodeError:
-        return text
-    return parsed.get("v", text)
-
-
-def load_sweep_scenario(
-    name_or_path: str, overrides: Sequence[str] = ()
-) -> tuple[Scenario, Randomization]:
-    """Load a sweep's base scenario and its randomisation.
-
-    The scenario is read as :func:`safewalk.scenario.load_scenario` reads it, except that an
-    optional ``[randomize]`` table is taken out first and read into a :class:`Randomization`
-    (defaults for the keys it does not give). Overrides whose key starts with ``randomize.``
-    change the randomisation (``randomize.push_probability=0.5``); the others the scenario.
-
-    Args:
-        name_or_path: Built-in scenario name or path to a TOML file.
-        overrides: ``KEY=VALUE`` strings, VALUE in TOML.
-
-    Returns:
-        The validated scenario and randomisation.
-
-    Raises:
-        ScenarioError: An invalid scenario, an unknown ``randomize`` key (with a "did you
-            mean" hint) or a value of the wrong type or out of range, naming the key.
-    """
-    scenario_sets = [o for o in overrides if not o.strip().startswith("randomize.")]
-    table: dict[str, Any] = {}
-    lines: dict[str, int] = {}
-    source: str | None = None
-    scenario: Scenario | None = None
-    path = Path(name_or_path)
-    if looks_like_path(name_or_path) and path.is_file():
-        try:
-            text = path.read_text(encoding="utf-8")
-            raw = tomllib.loads(text)
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-            raw = {}  # load_scenario below reports it with its line and column
-        if "randomize" in raw:
-            source = str(path)
-            table = raw.pop("randomize")
-            if not isinstance(table, dict):
-                raise ScenarioError(f"expected a table, got {_describe(table)}",
-                                    key="randomize", source=source)
-            lines = _randomize_lines(text)
-            scenario = scenario_from_dict(raw, source=source, overrides=scenario_sets)
-    if scenario is None:
-        scenario = load_scenario(name_or_path, scenario_sets)
-    from_set: set[str] = set()
-    for override in overrides:
-        key, sep, value = override.strip().partition("=")
-        if not key.startswith("randomize."):
-            continue
-        name = key.removeprefix("randomize.").strip()
-        if not sep or not name:
-            raise ScenarioError(f"expected KEY=VALUE (e.g. randomize.mass_kg=[5,20]), got "
-                                f"{override!r}", source="--set")
-        table[name] = _parse_set_value(value.strip())
-        from_set.add(name)
-
-    def where(key: str) -> tuple[str | None, int | None]:
-        if key in from_set:
-            return "--set", None
-        return source, lines.get(key, lines.get(""))
-
-    randomization = _randomization_from_table(table, where)
-    try:
-        randomization.check(scenario)
-    except ScenarioError as err:
-        where_source, line = where((err.key or "").removeprefix("randomize."))
-        raise ScenarioError(err.message, key=err.key, source=where_source or scenario.source,
-                            line=line) from None
-    return scenario, randomization
 
 
 def episode_seed(seed: int, episode: int) -> int:

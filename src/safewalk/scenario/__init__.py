@@ -31,7 +31,8 @@ The ``[controller]`` table is validated generically against the dataclasses of
 Modules, one job each: :mod:`~safewalk.scenario.schema` (the dataclasses and their checks),
 :mod:`~safewalk.scenario.binder` (TOML table → dataclass), :mod:`~safewalk.scenario.overrides`
 (``--set`` and error lines), :mod:`~safewalk.scenario.loader` (sources and the public loaders),
-:mod:`~safewalk.scenario.writer` (dict and TOML output).
+:mod:`~safewalk.scenario.writer` (dict and TOML output) and
+:mod:`~safewalk.scenario.randomize` (a sweep's ``[randomize]`` table, read by the same loader).
 
 This package is pure Python (no MuJoCo): the CLI's ``scenario show`` works without a simulator.
 """
@@ -43,6 +44,7 @@ from safewalk.scenario.loader import (
     looks_like_path,
     scenario_from_dict,
 )
+from safewalk.scenario.randomize import Randomization, load_sweep_scenario
 from safewalk.scenario.schema import (
     MAX_BOX_EDGE_M,
     MAX_BOX_MASS_KG,
@@ -75,10 +77,12 @@ __all__ = [
     "Obstacle",
     "Perception",
     "Push",
+    "Randomization",
     "Scenario",
     "ScenarioError",
     "builtin_names",
     "load_scenario",
+    "load_sweep_scenario",
     "looks_like_path",
     "scenario_from_dict",
     "scenario_to_dict",
