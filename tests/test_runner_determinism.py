@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
+from safewalk.experiments.sweep import WALL_TIME_FIELDS, draw_episode, read_records, run_sweep
 from safewalk.io import to_json_ready
 from safewalk.runner import run_episode
 from safewalk.scenario import Randomization, load_scenario
-from safewalk.sweep import WALL_TIME_FIELDS, draw_episode, read_records, run_sweep
 
 # Probing begins within these 2.5 s, and box perception is noisy: the seed matters.
 NOISY = ["duration_s=2.5", "perception.position_noise_m=0.005",

@@ -437,7 +437,7 @@ def _rate_text(rate: Mapping[str, Any] | None) -> str:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from safewalk import sweep
+    from safewalk.experiments import sweep
 
     if args.ray_address is not None and args.backend != "ray":
         raise _UsageError("argument --ray-address: only with --backend ray")

@@ -12,7 +12,7 @@ of the scenario file and by ``--set randomize.KEY=VALUE``::
 
 :func:`load_sweep_scenario` reads it with the scenario loader itself (the same document, the
 same overrides, the same binder), so a mistake in the table is worded and placed exactly as in
-the rest of the file. The draws themselves are :func:`safewalk.sweep.draw_episode`.
+the rest of the file. The draws themselves are :func:`safewalk.experiments.sweep.draw_episode`.
 """
 
 from __future__ import annotations

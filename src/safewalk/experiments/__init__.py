@@ -1,0 +1,7 @@
+"""Experiments: many episodes run in worker processes, and what is made of them.
+
+:mod:`~safewalk.experiments.sweep` (Monte Carlo sweeps), :mod:`~safewalk.experiments.compare`
+(every method on one scenario against the paper) and :mod:`~safewalk.experiments.margin` (the
+CBF margin study) run episodes on the one process-pool policy of
+:mod:`~safewalk.experiments.pool`.
+"""

@@ -1,0 +1,249 @@
+"""The sweep report: success, fall, primary-CBF violation and mass-order rates per method.
+
+The report is a pure function of the episode records (sorted by episode and method, wall-clock
+fields unused), so an interrupted and resumed sweep reports exactly what an uninterrupted one
+does. Rates carry 95 % Wilson intervals; success is also binned by mass ratio and by friction::
+
+    report.json     per method: the rates, median time to goal, the binned success
+    report.md       the same as tables
+    success_vs_mass_ratio.png, success_vs_friction.png
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import statistics
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safewalk.experiments.sweep.records import EPISODES_FILE, read_records
+from safewalk.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+
+__all__ = ["summarize", "wilson_interval", "write_report"]
+
+_Z95 = 1.959963984540054
+"""Standard normal quantile of 0.975 (two-sided 95 %)."""
+_MAX_BINS = 6
+_EPISODES_PER_BIN = 10
+
+
+def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion.
+
+    Args:
+        successes: Number of successes, 0 <= successes <= trials.
+        trials: Number of trials, > 0.
+
+    Returns:
+        (low, high), within [0, 1].
+
+    Raises:
+        ValueError: Counts out of range.
+    """
+    if not 0 <= successes <= trials or trials <= 0:
+        raise ValueError(f"expected 0 <= successes <= trials, trials > 0; got {successes}, "
+                         f"{trials}")
+    p = successes / trials
+    z2 = _Z95 * _Z95
+    denominator = 1.0 + z2 / trials
+    centre = (p + z2 / (2 * trials)) / denominator
+    half = _Z95 * math.sqrt(p * (1 - p) / trials + z2 / (4 * trials * trials)) / denominator
+    # The ends are exactly 0 and 1 at 0 and all successes (the formula's rounding aside).
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return low, high
+
+
+def _rate(flags: Sequence[bool]) -> dict[str, Any] | None:
+    """Count, trials, rate and 95 % Wilson interval of a list of outcomes; None when empty."""
+    if not flags:
+        return None
+    count = sum(flags)
+    low, high = wilson_interval(count, len(flags))
+    return {"count": count, "n": len(flags), "rate": count / len(flags), "ci95": [low, high]}
+
+
+def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    violations, orders, times = [], [], []
+    for r in records:
+        heavier = r["params"]["heavier"]
+        h = (r.get("min_h") or {}).get(heavier)
+        if heavier is not None and h is not None:
+            violations.append(h < 0.0)
+        priority = r.get("priority") or []
+        if heavier is not None and priority:
+            orders.append(priority[0] == heavier)
+        if r.get("reached_goal") and r.get("time_to_goal_s") is not None:
+            times.append(r["time_to_goal_s"])
+    return {
+        "episodes": len(records),
+        "statuses": dict(sorted(Counter(str(r.get("status")) for r in records).items())),
+        "success": _rate([bool(r.get("reached_goal")) for r in records]),
+        "fall": _rate([bool(r.get("fell")) for r in records]),
+        "primary_cbf_violation": _rate(violations),
+        "mass_order_accuracy": _rate(orders),
+        "median_time_to_goal_s": statistics.median(times) if times else None,
+    }
+
+
+def _binned(records: Sequence[Mapping[str, Any]], methods: Sequence[str], param: str,
+            ) -> dict[str, Any]:
+    """Success per method in bins of one drawn parameter (equal-count bins over episodes)."""
+    values = {r["episode"]: r["params"][param] for r in records
+              if r["params"].get(param) is not None}
+    if not values:
+        return {"edges": [], "methods": {m: [] for m in methods}}
+    ordered = np.array(sorted(values.values()))
+    n_bins = max(1, min(_MAX_BINS, len(ordered) // _EPISODES_PER_BIN))
+    edges = np.unique(np.quantile(ordered, np.linspace(0.0, 1.0, n_bins + 1)))
+    if len(edges) == 1:
+        edges = np.repeat(edges, 2)
+    out: dict[str, list[dict[str, Any] | None]] = {}
+    for method in methods:
+        flags: list[list[bool]] = [[] for _ in range(len(edges) - 1)]
+        for r in records:
+            if r["method"] == method and r["episode"] in values:
+                index = int(np.searchsorted(edges[1:-1], values[r["episode"]], side="right"))
+                flags[index].append(bool(r.get("reached_goal")))
+        out[method] = [_rate(f) for f in flags]
+    return {"edges": edges.tolist(), "methods": out}
+
+
+def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """The sweep report of a set of episode records: a pure function of their content.
+
+    Records are sorted by (episode, method), so the order they finished in does not matter,
+    and wall-clock fields are not read. The heavier box of an episode is the drawn one with
+    the larger true mass (``params.heavier``). Rates are dicts of count, n, rate and 95 %
+    Wilson interval ``ci95``, None when nothing applies (mass order for a method without a
+    priority list, like ``baseline``).
+
+    Args:
+        records: Episode records as written to ``episodes.jsonl``.
+
+    Returns:
+        ``episodes`` (count), ``methods`` (per method: ``episodes``, ``statuses``, ``success``,
+        ``fall``, ``primary_cbf_violation`` (min h of the heavier box < 0),
+        ``mass_order_accuracy`` (first of ``priority`` is the heavier box),
+        ``median_time_to_goal_s`` of the successes) and ``bins`` (success per method over
+        ``mass_ratio`` and ``mean_friction`` bins).
+    """
+    ordered = sorted(records, key=lambda r: (r["episode"], r["method"]))
+    methods = sorted({r["method"] for r in ordered})
+    return {
+        "episodes": len(ordered),
+        "methods": {m: _method_stats([r for r in ordered if r["method"] == m]) for m in methods},
+        "bins": {param: _binned(ordered, methods, param)
+                 for param in ("mass_ratio", "mean_friction")},
+    }
+
+
+def _percent(rate: Mapping[str, Any] | None) -> str:
+    if rate is None:
+        return "n/a"
+    low, high = rate["ci95"]
+    return (f"{100 * rate['rate']:.1f} % ({rate['count']}/{rate['n']}; "
+            f"{100 * low:.1f}–{100 * high:.1f})")
+
+
+_PLOTS = {
+    "mass_ratio": ("success_vs_mass_ratio.png", "mass ratio, heavier / lighter box [-]"),
+    "mean_friction": ("success_vs_friction.png", "mean box–floor friction coefficient μ [-]"),
+}
+
+
+def _markdown(report: Mapping[str, Any]) -> str:
+    lines = [
+        "# Sweep report",
+        "",
+        f"{report['episodes']} episode records. Rates with their 95 % Wilson interval [%].",
+        "",
+        "| method | episodes | success | fall | primary CBF violation | mass order right "
+        "| median time to goal |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method, s in report["methods"].items():
+        time = s["median_time_to_goal_s"]
+        lines.append(
+            f"| {method} | {s['episodes']} | {_percent(s['success'])} | {_percent(s['fall'])} "
+            f"| {_percent(s['primary_cbf_violation'])} | {_percent(s['mass_order_accuracy'])} "
+            f"| {'n/a' if time is None else f'{time:.2f} s'} |")
+    lines += ["", "Statuses: " + "; ".join(
+        f"{m}: " + ", ".join(f"{k} {v}" for k, v in s["statuses"].items())
+        for m, s in report["methods"].items()), ""]
+    for param, (png, label) in _PLOTS.items():
+        binned = report["bins"][param]
+        lines += [f"## Success by {label}", ""]
+        if not binned["edges"]:
+            lines += ["n/a (fewer than two boxes)", ""]
+            continue
+        edges = binned["edges"]
+        lines += ["| bin | " + " | ".join(binned["methods"]) + " |",
+                  "|---|" + "---|" * len(binned["methods"])]
+        for i in range(len(edges) - 1):
+            cells = [_percent(rates[i]) for rates in binned["methods"].values()]
+            lines.append(f"| {edges[i]:.3g}–{edges[i + 1]:.3g} | " + " | ".join(cells) + " |")
+        lines += ["", f"![success by {param}]({png})", ""]
+    return "\n".join(lines)
+
+
+def _plot(binned: Mapping[str, Any], xlabel: str) -> bytes:
+    """PNG of the binned success rate per method with Wilson error bars (Agg, no pyplot)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(6.0, 4.0), dpi=100)
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    edges = np.asarray(binned["edges"])
+    if len(edges):
+        centres = (edges[:-1] + edges[1:]) / 2
+        span = max(float(edges[-1] - edges[0]), 1e-9)
+        methods = list(binned["methods"])
+        for k, method in enumerate(methods):
+            points = [(c, r) for c, r in zip(centres, binned["methods"][method], strict=True)
+                      if r is not None]
+            if not points:
+                continue
+            shift = (k - (len(methods) - 1) / 2) * 0.015 * span
+            x = np.array([c for c, _ in points]) + shift
+            rate = np.array([100 * r["rate"] for _, r in points])
+            ci = np.array([[100 * r["ci95"][0], 100 * r["ci95"][1]] for _, r in points])
+            yerr = np.clip([rate - ci[:, 0], ci[:, 1] - rate], 0.0, None)
+            axes.errorbar(x, rate, yerr=yerr, fmt="o-",
+                          capsize=4, label=method)
+        axes.legend()
+    else:
+        axes.text(0.5, 0.5, "no data", ha="center", va="center", transform=axes.transAxes)
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel("success rate (goal reached) [%]")
+    axes.set_ylim(-5.0, 105.0)
+    axes.grid(alpha=0.3)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def write_report(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Write ``report.json``, ``report.md`` and the two plots from ``episodes.jsonl``.
+
+    Args:
+        out_dir: The sweep's output directory.
+
+    Returns:
+        The report (:func:`summarize` of the records).
+    """
+    out = Path(out_dir)
+    report = summarize(read_records(out / EPISODES_FILE))
+    atomic_write_json(out / "report.json", report)
+    atomic_write_text(out / "report.md", _markdown(report))
+    for param, (png, label) in _PLOTS.items():
+        atomic_write_bytes(out / png, _plot(report["bins"][param], label))
+    return report

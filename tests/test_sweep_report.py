@@ -1,0 +1,55 @@
+"""The sweep report: Wilson intervals, and a summary that is a pure function of the records."""
+
+import random
+
+import pytest
+from scipy.stats import binomtest
+
+from safewalk.experiments.sweep import summarize, wilson_interval
+
+
+def test_wilson_interval_known_values():
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.27753), abs=1e-5)
+    assert wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)
+    assert wilson_interval(10, 10) == pytest.approx((0.72247, 1.0), abs=1e-5)
+    for k, n in [(1, 3), (7, 9), (81, 263), (0, 1), (40, 40)]:
+        ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-9)
+    for k, n in [(3, 2), (-1, 2), (0, 0)]:
+        with pytest.raises(ValueError):
+            wilson_interval(k, n)
+
+
+def record(episode, method, *, reached, fell=False, h_heavy=1.0, priority=(), t=None, ratio=2.0,
+           mu=0.4, wall=1.0):
+    return {"episode": episode, "method": method, "reached_goal": reached, "fell": fell,
+            "status": "reached" if reached else "fell" if fell else "timeout",
+            "min_h": {"heavy": h_heavy, "light": 0.5}, "priority": list(priority),
+            "time_to_goal_s": t, "wall_time_s": wall, "real_time_factor": 1 / wall,
+            "params": {"heavier": "heavy", "mass_ratio": ratio, "mean_friction": mu}}
+
+
+def test_summarize_is_a_pure_function_of_the_records():
+    records = []
+    for i in range(20):
+        records.append(record(i, "baseline", reached=i % 4 == 0, fell=i % 4 == 1,
+                              h_heavy=-0.1 if i % 5 == 0 else 0.2, t=10.0 + i if i % 4 == 0
+                              else None, ratio=1.5 + i, mu=0.3 + 0.01 * i))
+        records.append(record(i, "cbf", reached=i % 2 == 0, t=12.0 if i % 2 == 0 else None,
+                              priority=("heavy", "light") if i % 3 else ("light", "heavy"),
+                              ratio=1.5 + i, mu=0.3 + 0.01 * i))
+    report = summarize(records)
+    shuffled = [dict(r, wall_time_s=random.Random(i).random()) for i, r in enumerate(records)]
+    random.Random(0).shuffle(shuffled)
+    assert summarize(shuffled) == report
+    base, cbf = report["methods"]["baseline"], report["methods"]["cbf"]
+    assert base["episodes"] == 20 and base["success"]["count"] == 5
+    assert base["success"]["ci95"] == list(wilson_interval(5, 20))
+    assert base["fall"]["count"] == 5 and base["primary_cbf_violation"]["count"] == 4
+    assert base["mass_order_accuracy"] is None  # baseline has no priority list
+    assert base["median_time_to_goal_s"] == 18.0
+    assert cbf["mass_order_accuracy"]["count"] == 13 and cbf["mass_order_accuracy"]["n"] == 20
+    assert cbf["statuses"] == {"reached": 10, "timeout": 10}
+    bins = report["bins"]["mass_ratio"]
+    assert len(bins["edges"]) == 3  # 20 episodes: two equal-count bins
+    assert [b["n"] for b in bins["methods"]["cbf"]] == [10, 10]
