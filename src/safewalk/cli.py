@@ -330,7 +330,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         raise _UsageError(f"argument --out: {out_dir} exists and is not a directory")
     if not _has_display():
         os.environ.setdefault("MUJOCO_GL", "egl")  # read by MuJoCo at import, also in workers
-    from safewalk.analysis import compare
+    from safewalk.experiments import compare
 
     width, height = args.video_size
     video = compare.VideoOptions(fps=args.video_fps, width=width, height=height)
@@ -344,7 +344,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _add_compare(sub: argparse._SubParsersAction) -> None:
-    from safewalk.analysis.compare import DEFAULT_WORKERS, VideoOptions
+    from safewalk.experiments.compare import DEFAULT_WORKERS, VideoOptions
 
     video = VideoOptions()
     parser = sub.add_parser(
