@@ -494,7 +494,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_margin(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set)
-    from safewalk.analysis import margin
+    from safewalk.experiments import margin
     from safewalk.io import atomic_write_json, atomic_write_npz
 
     out_dir = Path(args.out)

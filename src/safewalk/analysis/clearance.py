@@ -4,7 +4,7 @@ The CBFs act on one point, the horizontal pelvis position φ. For ``h ≥ 0`` to
 of the robot touches a box, the margin ζ must cover how far the robot's geometry reaches from
 φ at box height (legs and feet). This module measures the gap between that geometry and a box's
 circumscribed cylinder from MuJoCo's collision geometry, which the controller never reads: the
-margin study (``safewalk.analysis.margin``) sizes ζ with it and the runner reports it.
+margin study (``safewalk.experiments.margin``) sizes ζ with it and the runner reports it.
 
 Cassie's leg collision geoms are capsules (shin, tarsus, foot). A capsule is the set of points
 within radius ρ of a segment [a, b]. Its part that can touch a box of height H is the part of

@@ -15,12 +15,12 @@ another set of fresh draws is run.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from safewalk.experiments.pool import WorkerPool
 from safewalk.safety.cbf import footprint_radius
 from safewalk.safety.margin import MarginFit, fit_margin
 from safewalk.scenario import Obstacle, Scenario, load_scenario
@@ -95,8 +95,9 @@ def _run_all(base: Scenario, seeds: Sequence[int], workers: int) -> list[dict[st
     samples = [draw(s) for s in seeds]
     if workers <= 1:
         return [run_sample(base, s) for s in samples]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(run_sample, [base] * len(samples), samples))
+    with WorkerPool(workers) as pool:
+        jobs = [pool.submit(run_sample, base, sample) for sample in samples]
+        return [job.result() for job in jobs]
 
 
 def study(n: int = 16, n_validate: int = 8, seed: int = 0, workers: int = 1,
