@@ -140,9 +140,26 @@ def test_missing_runner_is_exit_1(capsys, monkeypatch):
 def test_bench_prints_key_value_lines(capsys, fake_runner):
     assert main(["bench", "--seconds", "2"]) == 0
     ((kind, scenario, kwargs),) = fake_runner
-    assert kind == "bench" and scenario.name == "flat" and kwargs == {"seconds": 2.0, "repeats": 3}
+    assert kind == "bench" and scenario.name == "flat"
+    assert kwargs == {"seconds": 2.0, "repeats": 3, "method": "baseline", "profile": False}
     lines = capsys.readouterr().out.splitlines()
     assert lines == ["rtf_stack: 4.5", "rtf_raw: 18", "ratio: 0.25", "steps: 100"]
+
+
+def test_bench_profile_prints_the_stage_table(capsys, fake_runner, monkeypatch):
+    runner = sys.modules["safewalk.runner"]
+
+    def bench(scenario, **kwargs):
+        return {"ratio": 0.5, "profile": {"rtf_profiled": 4.0,
+                                          "us_per_step": {"physics": 30.0, "joint PD": 10.0},
+                                          "share": {"physics": 0.75, "joint PD": 0.25}}}
+
+    monkeypatch.setattr(runner, "bench", bench)
+    assert main(["bench", "paper", "--method", "cbf-dob", "--profile"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "ratio: 0.5" and "4x" in out[1]
+    assert out[2].split() == ["physics", "30.0", "us", "75.0", "%"]
+    assert out[-1].split() == ["total", "40.0", "us", "100.0", "%"]
 
 
 def test_help_exits_zero(capsys):
@@ -191,7 +208,8 @@ def test_bad_numeric_option_is_one_error_line_naming_it(case, value, capsys):
 # re-send the signal until the command unwinds.
 SIGTERM_IN_CALLBACK = """
 import ctypes, pathlib, sys, time
-import safewalk.cli as cli
+import safewalk.cli.commands as commands
+from safewalk.cli import main
 
 def slow():
     pathlib.Path(sys.argv[1]).touch()
@@ -204,8 +222,8 @@ def command(args):
     time.sleep(60)  # only a re-sent SIGTERM ends this early
     return 0
 
-cli._cmd_scenario_list = command
-sys.exit(cli.main(["scenario", "list"]))
+commands._cmd_scenario_list = command
+sys.exit(main(["scenario", "list"]))
 """
 
 

@@ -4,7 +4,7 @@ Each sample is one episode of the walking robot, driven by the CBF safety planne
 box: the box's position, the goal's lateral offset and the speed limit (within the navigation
 bounds) are drawn at random. Every log tick records the pelvis and planner distances to the
 box centre and the true gap between the robot's low geometry and the box's circumscribed
-cylinder (``analysis.clearance``, ground truth, never seen by the controller) and whether the
+cylinder (``world.truth``, ground truth, never seen by the controller) and whether the
 planner approaches the box;
 ``safety.margin.fit_margin`` turns them into the robot extent d and the tracking margin e of
 ``controller.safety``. Fresh draws, run with the fitted values, validate them: the body must
@@ -15,12 +15,12 @@ another set of fresh draws is run.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from safewalk.experiments.pool import WorkerPool
 from safewalk.safety.cbf import footprint_radius
 from safewalk.safety.margin import MarginFit, fit_margin
 from safewalk.scenario import Obstacle, Scenario, load_scenario
@@ -95,8 +95,9 @@ def _run_all(base: Scenario, seeds: Sequence[int], workers: int) -> list[dict[st
     samples = [draw(s) for s in seeds]
     if workers <= 1:
         return [run_sample(base, s) for s in samples]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(run_sample, [base] * len(samples), samples))
+    with WorkerPool(workers) as pool:
+        jobs = [pool.submit(run_sample, base, sample) for sample in samples]
+        return [job.result() for job in jobs]
 
 
 def study(n: int = 16, n_validate: int = 8, seed: int = 0, workers: int = 1,
