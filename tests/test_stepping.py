@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from safewalk.biped import LEFT, RIGHT
-from safewalk.config import ControllerConfig, DobConfig
+from safewalk.config import ControllerConfig, DobConfig, HlipConfig
 from safewalk.gait.dob import StateDob, VelocityDob
-from safewalk.gait.hlip import lip_flow, p1_orbit, p2_orbit
+from safewalk.gait.hlip import deadbeat_gain, lip_flow, lqr_gain, p1_orbit, p2_orbit
 from safewalk.gait.stepping import Preimpact, SteppingLaw
 from safewalk.geometry import HeadingFrame
 from safewalk.runner import Episode, run_episode
@@ -111,6 +111,37 @@ def test_without_dob_the_step_law_is_the_plain_hlip_law(x_pre, vel_x, vel_y, swi
                                    atol=1e-12)
         assert got.correction == (0.0, 0.0)
         assert law.dob_estimate is None
+
+
+def test_the_stepping_gain_is_lqr_by_default():
+    law = make_law()
+    assert law.config.stepping_gain == "lqr"
+    np.testing.assert_array_equal(law.gain, lqr_gain(law.model, q=(1.0, 0.5), r=4.0))
+
+
+def test_the_deadbeat_stepping_gain_is_used_and_nilpotent():
+    law = SteppingLaw(HlipConfig(stepping_gain="deadbeat"))
+    np.testing.assert_array_equal(law.gain, deadbeat_gain(law.model))
+    closed = law.model.A + np.outer(law.model.B, law.gain)
+    np.testing.assert_allclose(np.linalg.eigvals(closed), 0.0, atol=1e-6)
+    # Both eigenvalues at zero: (A + B K)² = 0, any pre-impact error is gone after two steps.
+    np.testing.assert_allclose(closed @ closed, 0.0, atol=1e-12)
+    # The law steps with that gain, not with the LQR one.
+    x_pre, vel_x = (0.05, 0.3, 0.12, 0.25), 0.3
+    x_star, u_star = p1_orbit(law.model, vel_x)
+    deadbeat_step = u_star + deadbeat_gain(law.model) @ (np.array(x_pre[:2]) - x_star)
+    assert plan(law, x_pre, vel_x, 0.0, LEFT)[0] == pytest.approx(deadbeat_step, abs=1e-12)
+    assert plan(make_law(), x_pre, vel_x, 0.0, LEFT)[0] != pytest.approx(deadbeat_step, abs=1e-3)
+
+
+def test_a_bad_stepping_gain_names_the_key():
+    with pytest.raises(ValueError, match=r"^controller\.hlip\.stepping_gain must be one of "
+                                         r"'lqr', 'deadbeat', got 'pid'$"):
+        HlipConfig(stepping_gain="pid")
+    assert load_scenario("flat", ["controller.hlip.stepping_gain='deadbeat'"]
+                         ).controller.hlip.stepping_gain == "deadbeat"
+    with pytest.raises(ScenarioError, match=r"controller\.hlip\.stepping_gain: "):
+        load_scenario("flat", ["controller.hlip.stepping_gain='pid'"])
 
 
 def test_only_a_given_observer_config_builds_observers():

@@ -107,6 +107,11 @@ _SAFETY_RANGES = {
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10)}
 
 
+SteppingGain = Literal["lqr", "deadbeat"]
+"""How the H-LIP stepping gain is designed (``HlipConfig.stepping_gain``)."""
+STEPPING_GAINS: tuple[SteppingGain, ...] = get_args(SteppingGain)
+
+
 @dataclass(frozen=True)
 class HlipConfig:
     """H-LIP step-to-step model and stepping law.
@@ -116,6 +121,11 @@ class HlipConfig:
         t_ssp: Single-support duration [s].
         t_dsp: Double-support duration of the H-LIP model [s] (0 = plain LIP).
         step_width: Nominal lateral distance between the feet on the P2 orbit [m].
+        stepping_gain: Design of the stepping gain K [1, s] of u = u^H + K (x − x^H):
+            ``"lqr"`` (the discrete LQR of ``lqr_q`` and ``lqr_r``, the shipped gait) or
+            ``"deadbeat"`` (K = [1, T_DSP + coth(λ T_SSP)/λ], λ = √(g/z0): both eigenvalues
+            of A + B K are zero, so a pre-impact error is gone after two steps; the LQR
+            weights are then unused).
         lqr_q: Diagonal of the LQR state weight for (p, v).
         lqr_r: LQR input weight.
         step_x_max: Bound on the sagittal step length |u_x| [m].
@@ -132,6 +142,7 @@ class HlipConfig:
     t_ssp: float = 0.35
     t_dsp: float = 0.0
     step_width: float = 0.27
+    stepping_gain: SteppingGain = "lqr"
     lqr_q: tuple[float, float] = (1.0, 0.5)
     lqr_r: float = 4.0
     step_x_max: float = 0.6
@@ -143,6 +154,10 @@ class HlipConfig:
     speed_gain_min_command: float = 0.1
 
     def __post_init__(self) -> None:
+        if self.stepping_gain not in STEPPING_GAINS:
+            raise ValueError(f"controller.hlip.stepping_gain must be one of "
+                             f"{', '.join(repr(g) for g in STEPPING_GAINS)}, "
+                             f"got {self.stepping_gain!r}")
         _check_ranges("hlip", self, _HLIP_RANGES)
         if not 0.0 <= self.step_y_min < self.step_y_max:
             raise ValueError("controller.hlip.step_y_min must satisfy 0 <= step_y_min < step_y_max")

@@ -30,7 +30,8 @@ from numpy.typing import ArrayLike
 
 from safewalk.config import DobConfig, HlipConfig
 from safewalk.gait.dob import FloatArray, StepObserver, check_gain, make_observer
-from safewalk.gait.hlip import HlipModel, lqr_gain, p1_orbit, spectral_radius
+from safewalk.gait.hlip import HlipModel, p1_orbit, spectral_radius
+from safewalk.gait.stepping import SteppingLaw
 
 
 def _actual_model(nominal: HlipModel, z0: float, t_ssp: float) -> HlipModel:
@@ -385,14 +386,14 @@ def compare_observers(
 
 
 def shipped_gait() -> tuple[HlipModel, FloatArray]:
-    """The shipped gait's nominal H-LIP and LQR stepping gain, built as the controller builds them.
+    """The shipped gait's nominal H-LIP and stepping gain, taken from the controller's own law.
 
     Returns:
-        ``(model, gain)``: H-LIP of ``HlipConfig()`` and K = LQR(q, r) of it [1, s].
+        ``(model, gain)``: H-LIP of ``HlipConfig()`` and the gain K [1, s] its
+        ``stepping_gain`` asks for (the LQR of ``lqr_q``, ``lqr_r`` by default).
     """
-    config = HlipConfig()
-    model = HlipModel(config.z0, config.t_ssp, config.t_dsp)
-    return model, lqr_gain(model, q=config.lqr_q, r=config.lqr_r)
+    law = SteppingLaw(HlipConfig())
+    return law.model, law.gain
 
 
 def main(argv: Sequence[str] | None = None) -> None:

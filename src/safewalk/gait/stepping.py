@@ -24,7 +24,14 @@ from numpy.typing import NDArray
 from safewalk.biped import LEFT
 from safewalk.config import DobConfig, HlipConfig
 from safewalk.gait.dob import StepObserver, make_observer
-from safewalk.gait.hlip import HlipModel, StepPlanner, lqr_gain, p1_orbit, p2_orbit
+from safewalk.gait.hlip import (
+    HlipModel,
+    StepPlanner,
+    deadbeat_gain,
+    lqr_gain,
+    p1_orbit,
+    p2_orbit,
+)
 from safewalk.geometry import HeadingFrame
 
 
@@ -60,7 +67,7 @@ class StepPlan(NamedTuple):
 
 
 class SteppingLaw:
-    """H-LIP stepping with an LQR gain, optional observers and an adapted speed gain.
+    """H-LIP stepping with an LQR or deadbeat gain, optional observers and an adapted speed gain.
 
     Args:
         config: H-LIP parameters, step limits and speed-gain adaptation.
@@ -69,7 +76,7 @@ class SteppingLaw:
 
     Attributes:
         model: The H-LIP of the gait.
-        gain: The stepping gain K [1, s].
+        gain: The stepping gain K [1, s] that ``config.stepping_gain`` asks for.
         observers: (sagittal, lateral) observers, or None.
         dob: The observers' configuration, or None without observers.
         speed_gain: Adapted speed gain g per plane (sagittal, lateral) [-].
@@ -78,7 +85,10 @@ class SteppingLaw:
     def __init__(self, config: HlipConfig, dob: DobConfig | None = None) -> None:
         self.config = config
         self.model = HlipModel(config.z0, config.t_ssp, config.t_dsp)
-        self.gain = lqr_gain(self.model, q=config.lqr_q, r=config.lqr_r)
+        if config.stepping_gain == "deadbeat":
+            self.gain = deadbeat_gain(self.model)
+        else:
+            self.gain = lqr_gain(self.model, q=config.lqr_q, r=config.lqr_r)
         self._law = StepPlanner(self.model, self.gain)
         self.dob = dob if dob is not None and dob.kind != "off" else None
         self.observers: tuple[StepObserver, StepObserver] | None = None
