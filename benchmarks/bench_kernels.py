@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pathlib
 import subprocess
 import sys
 import tempfile
@@ -22,7 +23,10 @@ import numpy as np
 from timing import time_calls
 
 from safewalk.wbc import kernels as nb
-from safewalk.wbc import projection as ref
+
+# The numpy reference is a test oracle: it lives with the tests, outside the package.
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+import wbc_reference as ref
 
 NV = 32
 MOTOR_DOFS = np.array([6, 7, 8, 9, 12, 19, 20, 21, 22, 25], dtype=np.int64)

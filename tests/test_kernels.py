@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from safewalk.wbc import kernels as nb
-from safewalk.wbc.projection import gravity_feedforward, nullspace_basis, projected_ik
+from wbc_reference import gravity_feedforward, nullspace_basis, projected_ik
 
 # (constraint rows, task rows, nv): single and double support of the robot alone (nv 32), the
 # scene with its extra joints (nv 38) and a few odd shapes, including more tasks than null dims.

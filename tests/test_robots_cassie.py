@@ -8,8 +8,8 @@ import pytest
 from safewalk.geometry import quat_error, yaw_quat
 from safewalk.robots import ROBOTS
 from safewalk.robots.cassie import CassieBiped
-from safewalk.wbc.projection import nullspace_basis, projected_ik
 from safewalk.world.scene import build_scene
+from wbc_reference import nullspace_basis, projected_ik
 
 
 @pytest.fixture(scope="module")

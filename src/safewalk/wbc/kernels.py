@@ -1,7 +1,8 @@
-"""Numba kernels of the whole-body controller's linear algebra (``projection.py`` compiled).
+"""Numba kernels of the whole-body controller's linear algebra.
 
-The numpy reference in :mod:`safewalk.wbc.projection` spends most of its 40–90 µs per call in
-Python and LAPACK-wrapper overhead on matrices of at most 24×32. These kernels do the same math
+The same algebra in plain numpy (``tests/wbc_reference.py``, the reference the tests check
+these kernels against) spends most of its 40–90 µs per call in Python and LAPACK-wrapper
+overhead on matrices of at most 24×32. These kernels do the same math
 in compiled loops, including the compact SVDs (a one-sided Jacobi SVD: LAPACK's ``gesdd``
 through numba costs ~16 µs on a 12×10 matrix, mostly fixed overhead), and the fused
 :func:`wbc_solve_nb` does a whole planner tick's algebra in one call (DESIGN.md 4b item 9: the
@@ -15,7 +16,7 @@ Conventions shared by every kernel:
 * Shapes are checked and a mismatch raises ``ValueError`` instead of reading out of bounds
   (numba does not bounds-check indexing).
 * A truncated pseudo-inverse keeps the singular values σ_i > rcond·σ_max, exactly the rule of
-  ``np.linalg.lstsq`` and of :func:`~safewalk.wbc.projection.projected_ik`.
+  ``np.linalg.lstsq`` and of the reference's ``projected_ik``.
 * A non-finite matrix reaching an SVD raises ``ValueError`` (the reference raises
   ``LinAlgError``) rather than silently truncating everything to rank 0; non-finite errors,
   velocities or bias forces propagate into the outputs as in the reference.

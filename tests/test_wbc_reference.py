@@ -1,7 +1,9 @@
+"""The numpy WBC reference (the oracle of test_kernels.py) against first principles."""
+
 import numpy as np
 import pytest
 
-from safewalk.wbc.projection import gravity_feedforward, nullspace_basis, projected_ik
+from wbc_reference import gravity_feedforward, nullspace_basis, projected_ik
 
 
 def test_nullspace_basis_is_orthonormal_and_annihilated():

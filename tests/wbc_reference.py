@@ -1,4 +1,8 @@
-"""Projection-based inverse kinematics and gravity feed-forward (pure numpy).
+"""Test oracle: projection-based inverse kinematics and gravity feed-forward in plain numpy.
+
+The controller runs the numba kernels of ``safewalk.wbc.kernels``; this is the same algebra
+written with numpy's QR, SVD and least squares, which ``test_kernels.py`` checks the kernels
+against and ``benchmarks/bench_kernels.py`` times them against.
 
 The whole-body controller works in the null space of the holonomic constraints h(q) = 0 that
 the controller treats as rigid: the four loop-closure connects, the frozen springs and the
@@ -19,7 +23,7 @@ def nullspace_basis(constraint_jacobian: np.ndarray) -> np.ndarray:
 
     J_hᵀ = Q R with Q square orthogonal; the columns of Q past the rank span null(J_h). A
     complete QR gives an exactly idempotent projector N = Z Zᵀ, unlike a damped
-    I − J_hᵀ(J_h J_hᵀ + εI)⁻¹J_h (DESIGN.md 4b item 3).
+    I − J_hᵀ(J_h J_hᵀ + εI)⁻¹J_h (``docs/design.md`` §5.3).
 
     Args:
         constraint_jacobian: J_h, shape (m, n), assumed full row rank m < n (redundant rows
@@ -94,7 +98,7 @@ def gravity_feedforward(
     and Coriolis). Projecting onto null(J_h) removes the unknown constraint forces λ:
     Zᵀ S τ = Zᵀ c, i.e. Z[motor_dofs]ᵀ τ = Zᵀ c. It is solved by truncated-SVD least squares
     (regularised normal equations are not used: they shift the hip torques on the near-singular
-    internal mode, DESIGN.md 4b item 10).
+    internal mode, ``docs/design.md`` §5.10).
 
     Args:
         basis: Z for the feed-forward constraint set (n, r).
@@ -102,7 +106,7 @@ def gravity_feedforward(
         bias_force: c = ``qfrc_bias`` (n,).
         passive_motors: Boolean mask (nu,) of motors that must carry no torque (a passive
             stance ankle): their share of the solution is set to zero after the solve, the
-            ground moment then carries it (DESIGN.md 4b item 4).
+            ground moment then carries it (``docs/design.md`` §5.4).
         rcond: Relative singular-value cut-off of the least-squares solve.
 
     Returns:
