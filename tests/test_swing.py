@@ -4,12 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from safewalk.gait.swing import (
-    SwingTrajectory,
-    bezier,
-    bezier_derivative,
-    bezier_to_power,
-)
+from bezier_reference import bezier, bezier_derivative
+from safewalk.gait.swing import SwingTrajectory, bezier_to_power
 
 CUBIC = np.array([0.3, -1.0, 2.0, 0.5])
 
@@ -31,7 +27,17 @@ def de_casteljau(c, s):
     return points[0]
 
 
-# --- Bezier --------------------------------------------------------------------------------
+def peak_height(swing):
+    """Highest point of Z(s) above ground_z [m]: the largest of Z at the ends and at the real
+    roots of Z'(s) in [0, 1], Z the power form of the trajectory's z_coeffs."""
+    poly = np.polynomial.Polynomial(bezier_to_power(swing.z_coeffs))
+    roots = poly.deriv().roots()
+    real = roots[np.abs(roots.imag) < 1e-9].real
+    candidates = np.concatenate(([0.0, 1.0], real[(real >= 0.0) & (real <= 1.0)]))
+    return float(np.max(poly(candidates)))
+
+
+# --- Bezier: the reference evaluators, then the power basis against them -------------------
 
 
 @pytest.mark.parametrize("s", [0.0, 0.2, 0.5, 0.77, 1.0])
@@ -77,14 +83,17 @@ def test_bezier_clips_parameter():
     assert bezier_derivative(CUBIC, 3.0) == pytest.approx(3 * (CUBIC[3] - CUBIC[2]))
 
 
-def test_constant_curve_and_bad_shapes():
+def test_constant_curve():
     assert bezier([2.5], 0.3) == pytest.approx(2.5)
     assert bezier_derivative([2.5], 0.3) == 0.0
     assert bezier_derivative(np.ones((1, 3)), np.zeros(4)).shape == (4, 3)
-    with pytest.raises(ValueError, match="shape"):
-        bezier(np.ones((2, 2, 2)), 0.5)
-    with pytest.raises(ValueError, match="shape"):
-        bezier([], 0.5)
+    assert bezier_to_power([2.5]) == (2.5,)
+
+
+@pytest.mark.parametrize("coeffs", [np.ones((2, 2, 2)), np.ones((3, 2)), []])
+def test_bezier_to_power_needs_the_points_of_a_scalar_curve(coeffs):
+    with pytest.raises(ValueError, match=r"scalar curve, shape \(n \+ 1,\)"):
+        bezier_to_power(coeffs)
 
 
 def test_bezier_to_power_reproduces_curve():
@@ -167,17 +176,17 @@ def test_swing_apex_height():
     assert z_half == pytest.approx(ZMAX * (28 / 3 + 56 + 70 + 28) / 256, rel=1e-12)
     s = np.linspace(0.0, 1.0, 20001)
     z = np.array([on_floor.evaluate(np.zeros(2), si, 1.0)[0][2] for si in s[::10]])
-    assert on_floor.peak_height == pytest.approx(z.max(), abs=1e-7)
+    assert peak_height(on_floor) == pytest.approx(z.max(), abs=1e-7)
     # The control-point height zmax is not reached: the peak is ≈ 0.658 zmax near s ≈ 0.45.
-    assert on_floor.peak_height == pytest.approx(0.658 * ZMAX, rel=1e-3)
+    assert peak_height(on_floor) == pytest.approx(0.658 * ZMAX, rel=1e-3)
     assert 0.4 < s[::10][z.argmax()] < 0.5
-    assert on_floor.peak_height < ZMAX
+    assert peak_height(on_floor) < ZMAX
 
 
 def test_swing_peak_scales_with_apex_height():
     low = SwingTrajectory(START, 0.1, 0.0, GROUND)
     high = SwingTrajectory(START, 0.3, 0.0, GROUND)
-    assert high.peak_height == pytest.approx(3 * low.peak_height, rel=1e-12)
+    assert peak_height(high) == pytest.approx(3 * peak_height(low), rel=1e-12)
 
 
 def test_swing_start_is_copied_read_only():

@@ -2,95 +2,23 @@
 
 A Bezier curve of degree n in Bernstein form is
 
-    B(s) = Σ_{i=0}^{n} C(n, i) sⁱ (1 − s)^{n−i} c_i,   s ∈ [0, 1],
-    B'(s) = n Σ_{i=0}^{n−1} C(n−1, i) sⁱ (1 − s)^{n−1−i} (c_{i+1} − c_i).
+    B(s) = Σ_{i=0}^{n} C(n, i) sⁱ (1 − s)^{n−i} c_i,   s ∈ [0, 1].
 
-:func:`bezier` and :func:`bezier_derivative` are the general, vectorised evaluators (binomial
-rows cached per degree). The swing trajectory runs in the control loop (≈1 kHz) with fixed
-control points, so it converts its curves once to the power basis and evaluates value and
+The swing trajectory runs in the control loop (≈1 kHz) with fixed control points, so it
+converts its curves once to the power basis (:func:`bezier_to_power`) and evaluates value and
 slope together by Horner's rule in plain Python floats: a few µs instead of ~20 µs of small
-numpy calls.
+numpy calls in Bernstein form (the form the tests check it against).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
-
-
-@lru_cache(maxsize=32)
-def _bernstein_tables(n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Binomial row C(n, ·) and the exponents i and n − i for a degree-n Bernstein basis."""
-    binomials = np.array([math.comb(n, i) for i in range(n + 1)], dtype=float)
-    powers = np.arange(n + 1, dtype=float)
-    for array in (binomials, powers):
-        array.flags.writeable = False
-    return binomials, powers, powers[::-1]
-
-
-def _clip_unit(s: ArrayLike) -> float | FloatArray:
-    """Clip s to [0, 1]; the scalar path avoids the overhead of ``np.clip``."""
-    if isinstance(s, (float, int)):
-        return min(max(float(s), 0.0), 1.0)
-    return np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-
-
-def _bernstein(n: int, s: float | FloatArray) -> FloatArray:
-    """Bernstein basis of degree n at s, shape s.shape + (n + 1,)."""
-    binomials, powers, rev_powers = _bernstein_tables(n)
-    s_col = np.asarray(s)[..., None]
-    return binomials * s_col**powers * (1.0 - s_col) ** rev_powers
-
-
-def _as_coeffs(coeffs: ArrayLike) -> FloatArray:
-    """Control points as a float array of shape (n + 1,) or (n + 1, d), n ≥ 0."""
-    c = np.asarray(coeffs, dtype=float)
-    if c.ndim not in (1, 2) or c.shape[0] == 0:
-        raise ValueError(f"Bezier coefficients must have shape (n+1,) or (n+1, d), got {c.shape}")
-    return c
-
-
-def bezier(coeffs: ArrayLike, s: ArrayLike) -> float | FloatArray:
-    """Evaluate a Bezier curve B(s) in Bernstein form.
-
-    Args:
-        coeffs: Control points, shape (n + 1,) for a scalar curve or (n + 1, d) for a curve in
-            d dimensions.
-        s: Curve parameter, scalar or array; clipped to [0, 1].
-
-    Returns:
-        B(s), shape s.shape (scalar curve) or s.shape + (d,).
-    """
-    c = _as_coeffs(coeffs)
-    return _bernstein(c.shape[0] - 1, _clip_unit(s)) @ c
-
-
-def bezier_derivative(coeffs: ArrayLike, s: ArrayLike) -> float | FloatArray:
-    """Evaluate dB/ds of a Bezier curve in Bernstein form.
-
-    The derivative is taken at the clipped parameter, so outside [0, 1] it holds the end-point
-    slope (one-sided at s = 0 and s = 1) rather than dropping to zero.
-
-    Args:
-        coeffs: Control points, shape (n + 1,) or (n + 1, d).
-        s: Curve parameter, scalar or array; clipped to [0, 1].
-
-    Returns:
-        dB/ds, same shape as :func:`bezier` returns.
-    """
-    c = _as_coeffs(coeffs)
-    n = c.shape[0] - 1
-    s_unit = _clip_unit(s)
-    if n == 0:
-        # A constant curve: zero slope, shaped like its value.
-        return np.zeros(np.shape(s_unit) + c.shape[1:])
-    return n * (_bernstein(n - 1, s_unit) @ np.diff(c, axis=0))
 
 
 def bezier_to_power(coeffs: ArrayLike) -> tuple[float, ...]:
@@ -104,9 +32,10 @@ def bezier_to_power(coeffs: ArrayLike) -> tuple[float, ...]:
     Returns:
         The n + 1 power-basis coefficients, lowest order first.
     """
-    c = _as_coeffs(coeffs)
-    if c.ndim != 1:
-        raise ValueError(f"bezier_to_power needs a scalar curve, got shape {c.shape}")
+    c = np.asarray(coeffs, dtype=float)
+    if c.ndim != 1 or c.shape[0] == 0:
+        raise ValueError(f"bezier_to_power needs the control points of a scalar curve, shape "
+                         f"(n + 1,) with n >= 0, got shape {c.shape}")
     n = c.shape[0] - 1
     return tuple(
         math.comb(n, k) * math.fsum((-1) ** (k - i) * math.comb(k, i) * c[i] for i in range(k + 1))
@@ -142,7 +71,7 @@ class SwingTrajectory:
     so the foot leaves from its actual height (the blend fades the lift-off offset with the
     same zero-slope profile as xy) and ends d below the floor so that it surely strikes.
     ``apex_height`` is the control-point height zmax, not the peak: the foot peaks at
-    ≈ 0.658 zmax near s ≈ 0.45 (:attr:`peak_height`), 0.13 m for the prototype's zmax 0.20 m.
+    ≈ 0.658 zmax near s ≈ 0.45, 0.13 m for the shipped zmax 0.20 m.
 
     Compared by identity (``eq=False``): field-wise ``==`` on an ndarray field is ambiguous.
 
@@ -178,18 +107,6 @@ class SwingTrajectory:
         """Control points of the vertical curve Z(s) relative to ``ground_z`` [m]."""
         zmax = self.apex_height
         return (0.0, 0.0, zmax / 3.0, zmax, zmax, zmax / 2.0, 0.0, 0.0, -self.strike_depth)
-
-    @property
-    def peak_height(self) -> float:
-        """Highest point of Z(s) above ``ground_z`` [m], ignoring the lift-off offset.
-
-        The largest value among the ends and the real roots of Z'(s) in [0, 1].
-        """
-        poly = np.polynomial.Polynomial(self._z_power)
-        roots = poly.deriv().roots()
-        real = roots[np.abs(roots.imag) < 1e-9].real
-        candidates = np.concatenate(([0.0, 1.0], real[(real >= 0.0) & (real <= 1.0)]))
-        return float(np.max(poly(candidates)))
 
     def evaluate(
         self, target_xy: ArrayLike, s: float, duration: float
