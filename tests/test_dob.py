@@ -13,6 +13,7 @@ import scipy.signal
 from hypothesis import given
 from hypothesis import strategies as st
 
+from dob_reference import q_filter_transfer_function, velocity_transfer_function
 from safewalk.config import DobConfig
 from safewalk.gait import dob
 from safewalk.gait.dob import (
@@ -21,7 +22,6 @@ from safewalk.gait.dob import (
     VelocityDob,
     VelocityInverse,
     make_observer,
-    velocity_transfer_function,
 )
 from safewalk.gait.hlip import HlipModel, lqr_gain
 
@@ -53,10 +53,10 @@ def observers():
 @given(cutoffs, orders)
 def test_q_filter_unity_dc_gain_stable_poles_relative_degree_one(cutoff, order):
     q = QFilter.from_cutoff(cutoff, MODEL.step_period, order)
-    num, den = q.transfer_function()
+    num, den = q_filter_transfer_function(q)
     assert np.polyval(num, 1.0) / np.polyval(den, 1.0) == pytest.approx(1.0, rel=1e-9)
     assert np.all(np.abs(np.roots(den)) < 1.0)
-    np.testing.assert_allclose(np.sort(np.roots(den).real), q.poles, atol=1e-3)
+    np.testing.assert_allclose(np.sort(np.roots(den).real), np.full(order, q.pole), atol=1e-3)
     # deg den − deg num = 1 = relative degree of P_n: Q P_n⁻¹ is proper.
     assert (len(den) - 1) - (len(num) - 1) == dob.PLANT_RELATIVE_DEGREE
     assert 0.0 < q.pole < 1.0
@@ -69,7 +69,7 @@ def test_q_filter_pole_matches_cutoff():
 
 
 def test_q_filter_deadbeat_pole_is_a_pure_delay():
-    num, den = QFilter(0.0, 3).transfer_function()
+    num, den = q_filter_transfer_function(QFilter(0.0, 3))
     # scipy's lfilter with Q(z) = num z⁻¹ / den in ascending powers of z⁻¹ (see test_dob_stability).
     delayed = scipy.signal.lfilter(np.r_[0.0, num], den, [1.0, 2.0, 3.0])
     np.testing.assert_allclose(delayed, [0.0, 1.0, 2.0])

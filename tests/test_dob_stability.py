@@ -11,6 +11,7 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from dob_reference import q_filter_transfer_function
 from safewalk.analysis import dob_stability
 from safewalk.analysis.dob_stability import (
     closed_loop_spectral_radius,
@@ -45,7 +46,7 @@ def observers(**params):
 
 def q_lfilter(q: QFilter, signal):
     """Independent oracle: scipy's lfilter with Q(z) = (1 − a)ⁿ z⁻¹ / (1 − a z⁻¹)ⁿ."""
-    num, den = q.transfer_function()
+    num, den = q_filter_transfer_function(q)
     # Dividing num and den by zⁿ turns descending powers of z into ascending powers of z⁻¹.
     return scipy.signal.lfilter(np.r_[0.0, num], den, signal)
 

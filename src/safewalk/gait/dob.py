@@ -158,21 +158,6 @@ class QFilter:
             )
         return cls(math.exp(-2.0 * math.pi * cutoff_hz * step_period), order)
 
-    def transfer_function(self) -> tuple[FloatArray, FloatArray]:
-        """Q(z) = (1 − a)ⁿ z^{n−1} / (z − a)ⁿ as polynomial coefficients in descending z.
-
-        Returns:
-            ``(num, den)``, lengths n and n + 1.
-        """
-        num = np.zeros(self.order)
-        num[0] = (1.0 - self.pole) ** self.order
-        return num, np.poly(np.full(self.order, self.pole))
-
-    @property
-    def poles(self) -> FloatArray:
-        """Poles of Q(z): a, n times."""
-        return np.full(self.order, self.pole)
-
 
 @dataclass(frozen=True)
 class VelocityInverse:
@@ -207,24 +192,6 @@ class VelocityInverse:
     def __call__(self, y_next: Value, y: Value, y_prev: Value) -> Value:
         """Step input [m] between the pre-impact velocities ``y`` and ``y_next`` [m/s]."""
         return (y_next - self.tau * y + self.det * y_prev) / self.b2
-
-
-def velocity_transfer_function(model: HlipModel) -> tuple[FloatArray, FloatArray]:
-    """Nominal P_n(z) = C (zI − A)⁻¹ B with C = [0, 1], from the model's A and B.
-
-    For a 2×2 A, C adj(zI − A) B = b₂ z + (a₂₁ b₁ − a₁₁ b₂) and det(zI − A) = z² − tr(A) z + det A.
-    The constant numerator term is zero for every H-LIP (A e₁ = −B).
-
-    Args:
-        model: H-LIP parameters.
-
-    Returns:
-        ``(num, den)`` in descending powers of z, lengths 2 and 3.
-    """
-    a, b = model.A, model.B
-    num = np.array([b[1], a[1, 0] * b[0] - a[0, 0] * b[1]])
-    den = np.array([1.0, -np.trace(a), np.linalg.det(a)])
-    return num, den
 
 
 class StepObserver(Protocol):
