@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 
 from safewalk.world.scene import BoxSpec, build_scene
-from safewalk.world.truth import (
+from safewalk.world.truth import box_geoms, robot_box_forces
+from truth_checks import (
     box_floor_friction_coefficients,
-    box_geoms,
     floor_box_forces,
     foot_box_forces,
     foot_floor_friction_coefficients,
-    robot_box_forces,
 )
 
 G = 9.81

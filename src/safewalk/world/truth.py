@@ -2,9 +2,10 @@
 
 The controller never imports this module: it reads MuJoCo's contact list and collision
 geometry, which a real robot does not have (a test guards that, ``tests/test_layers.py``). Its
-jobs: check the controller's estimates (the interaction force f̂ against the true foot–box
+jobs: check the controller's estimates (the interaction force f̂ against the true robot–box
 force), the scene (that the box–floor contact really has the scenario's μ and the feet keep
-theirs), and the safety margin (how close the robot's legs really came to each box).
+theirs: the tests' ``truth_checks.py`` builds those checks on the readers here), and the safety
+margin (how close the robot's legs really came to each box).
 
 Contact forces. MuJoCo's convention (checked in ``tests/test_boxes.py`` by a box resting on the
 floor, whose floor force must be ``+m g`` up): for contact ``i``, ``mj_contactForce`` returns
@@ -37,16 +38,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "box_floor_friction_coefficients",
     "box_geoms",
     "capsule_geoms",
     "capsule_segments",
     "contact_forces_on",
     "contact_friction_coefficients",
     "disk_clearance",
-    "floor_box_forces",
-    "foot_box_forces",
-    "foot_floor_friction_coefficients",
     "robot_box_forces",
 ]
 
@@ -138,26 +135,6 @@ def contact_forces_on(
     return sign @ world
 
 
-def foot_box_forces(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    foot_geoms: Sequence[int] | NDArray[np.integer],
-    box_geoms: Sequence[int] | NDArray[np.integer],
-) -> NDArray[np.float64]:
-    """Force the feet exert ON each box [N], world frame: the truth for the estimate f̂.
-
-    Args:
-        model: Compiled model.
-        data: State after a completed step.
-        foot_geoms: The foot collision geoms (``CassieIndex.foot_geoms``).
-        box_geoms: The box geoms (:func:`box_geoms`).
-
-    Returns:
-        ``(n_boxes, 3)`` forces [N].
-    """
-    return contact_forces_on(model, data, foot_geoms, box_geoms)
-
-
 def robot_box_forces(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -166,7 +143,7 @@ def robot_box_forces(
 ) -> NDArray[np.float64]:
     """Force the whole robot exerts ON each box [N], world frame (shins and thighs included).
 
-    Compared with :func:`foot_box_forces` it shows contacts the foot-only estimate misses.
+    Compared with the feet's force alone it shows contacts the foot-only estimate misses.
 
     Args:
         model: Compiled model.
@@ -178,27 +155,6 @@ def robot_box_forces(
         ``(n_boxes, 3)`` forces [N].
     """
     return contact_forces_on(model, data, robot_geoms, box_geoms)
-
-
-def floor_box_forces(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    box_geoms: Sequence[int] | NDArray[np.integer],
-    floor_geom: int | None = None,
-) -> NDArray[np.float64]:
-    """Force the floor exerts ON each box [N], world frame: normal support plus friction.
-
-    Args:
-        model: Compiled model.
-        data: State after a completed step.
-        box_geoms: The box geoms (:func:`box_geoms`).
-        floor_geom: Floor geom id; the geom named ``floor`` by default.
-
-    Returns:
-        ``(n_boxes, 3)`` forces [N]; ``≈ (0, 0, m g)`` for a box at rest on the floor.
-    """
-    floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
-    return contact_forces_on(model, data, [floor], box_geoms)
 
 
 def contact_friction_coefficients(
@@ -228,45 +184,6 @@ def contact_friction_coefficients(
     in_a, in_b = _membership(model, geoms_a), _membership(model, geoms_b)
     match = (in_a[geom1] & in_b[geom2]) | (in_b[geom1] & in_a[geom2])
     return data.contact.friction[active[match], 0].copy()
-
-
-def box_floor_friction_coefficients(
-    model: mujoco.MjModel, data: mujoco.MjData, box_geom: int, floor_geom: int | None = None
-) -> NDArray[np.float64]:
-    """μ of the active contacts between one box and the floor.
-
-    Args:
-        model: Compiled model.
-        data: State after a collision pass.
-        box_geom: The box's geom id.
-        floor_geom: Floor geom id; the geom named ``floor`` by default.
-
-    Returns:
-        ``(k,)`` coefficients, one per box–floor contact point.
-    """
-    floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
-    return contact_friction_coefficients(model, data, [box_geom], [floor])
-
-
-def foot_floor_friction_coefficients(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    foot_geoms: Sequence[int] | NDArray[np.integer],
-    floor_geom: int | None = None,
-) -> NDArray[np.float64]:
-    """μ of the active contacts between the feet and the floor.
-
-    Args:
-        model: Compiled model.
-        data: State after a collision pass.
-        foot_geoms: The foot collision geoms (``CassieIndex.foot_geoms``).
-        floor_geom: Floor geom id; the geom named ``floor`` by default.
-
-    Returns:
-        ``(k,)`` coefficients, one per foot–floor contact point.
-    """
-    floor = model.geom(FLOOR_GEOM).id if floor_geom is None else floor_geom
-    return contact_friction_coefficients(model, data, foot_geoms, [floor])
 
 
 def capsule_geoms(model: mujoco.MjModel, geoms: Sequence[int]) -> NDArray[np.intp]:
