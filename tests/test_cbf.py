@@ -25,7 +25,7 @@ def test_sign_outside_is_safe_and_zero_on_inflated_circle():
     barrier = DiskBarrier((1.0, -2.0), radius=0.5, margin=0.11)
     assert barrier.value((1.0, -2.0)) == pytest.approx(-(0.25 + 0.11))
     assert barrier.value((4.0, -2.0)) == pytest.approx(9.0 - 0.36)
-    assert barrier.safe_distance == pytest.approx(0.6)
+    assert math.sqrt(barrier.radius**2 + barrier.margin) == pytest.approx(0.6)
     assert barrier.value((1.0 + 0.6, -2.0)) == pytest.approx(0.0, abs=1e-12)
 
 
@@ -110,7 +110,7 @@ def test_footprint_radius_is_half_diagonal():
 @given(r=st.floats(0.0, 2.0), d=st.floats(0.0, 1.0))
 def test_margin_puts_zero_level_at_radius_plus_extent(r, d):
     barrier = DiskBarrier((0.3, -0.2), r, margin_for_extent(r, d))
-    assert barrier.safe_distance == pytest.approx(r + d, abs=1e-12)
+    assert math.sqrt(r**2 + barrier.margin) == pytest.approx(r + d, abs=1e-12)
     assert barrier.value((0.3 + r + d, -0.2)) == pytest.approx(0.0, abs=1e-9)
 
 

@@ -57,7 +57,7 @@ def test_margin_covers_extent_and_tracking():
     config = SafetyConfig(extent=0.2, tracking_margin=0.05)
     planner = SafetyPlanner(config, [RADIUS], speed_max=0.5, position_gain=1.0)
     barrier = planner.barriers(np.array([[0.0, 0.0]]))[0]
-    assert barrier.safe_distance == pytest.approx(RADIUS + 0.25)
+    assert math.sqrt(barrier.radius**2 + barrier.margin) == pytest.approx(RADIUS + 0.25)
 
 
 @pytest.mark.parametrize(("name", "levels"), [

@@ -82,11 +82,6 @@ class DiskBarrier:
         object.__setattr__(self, "_center", center)
         object.__setattr__(self, "_threshold", self.radius**2 + self.margin)
 
-    @property
-    def safe_distance(self) -> float:
-        """Distance from the centre at which h = 0, √(r² + ζ) [m]."""
-        return math.sqrt(self._threshold)
-
     def value(self, position: Vec2) -> float:
         """Barrier value h = ‖φ − B‖² − (r² + ζ) [m²] at a planar position φ [m]."""
         dx = float(position[0]) - self.center[0]
