@@ -10,7 +10,6 @@ from safewalk.estimation.force import (
     WindowRecorder,
     blend,
     centroidal_interaction_force,
-    impedance_interaction_force,
 )
 from safewalk.geometry import GRAVITY as G
 
@@ -43,26 +42,6 @@ class TestCentroidal:
             centroidal_interaction_force(M, np.zeros(3), np.zeros(2))
         with pytest.raises(ValueError, match="total_mass"):
             centroidal_interaction_force(0.0, np.zeros(3), np.zeros(3))
-
-
-class TestImpedance:
-    def test_formula_with_scalar_diagonal_and_full_gains(self):
-        e, ed, edd = np.array([0.01, -0.02, 0.005]), np.array([0.1, 0.0, -0.2]), np.ones(3)
-        lam = np.array([[2.0, 0.1, 0.0], [0.1, 3.0, 0.0], [0.0, 0.0, 4.0]])
-        f = impedance_interaction_force(1000.0, [10.0, 20.0, 30.0], lam, e, ed, edd)
-        expected = 1000.0 * e + np.array([10.0, 20.0, 30.0]) * ed + lam @ edd
-        assert np.allclose(f, expected)
-
-    def test_sign_foot_held_back_pushes_box_along_error(self):
-        # Foot reference 2 cm past the box face along +x, foot stopped at the face.
-        f = impedance_interaction_force(1500.0, 50.0, 1.0, [0.02, 0, 0], [0.3, 0, 0], [0, 0, 0])
-        assert f[0] > 0 and f[1] == 0 and f[2] == 0
-
-    def test_validation(self):
-        with pytest.raises(ValueError, match="kp"):
-            impedance_interaction_force(np.eye(2), 1.0, 1.0, np.zeros(3), np.zeros(3), np.zeros(3))
-        with pytest.raises(ValueError, match="e_dot"):
-            impedance_interaction_force(1.0, 1.0, 1.0, np.zeros(3), [0, np.inf, 0], np.zeros(3))
 
 
 class TestBlend:

@@ -1,8 +1,9 @@
 """Interaction force between the swing foot and a box, without a force sensor.
 
-Pure math of the paper's section 3.1 (issue 3): two estimates of the force, a blend of them,
-a contact detector driven by the controller's own signals, and a recorder that collects the
-samples the mass estimators need.
+Pure math of the paper's section 3.1: the centroidal force estimate, its blend with the
+impedance estimate (formed on the joint side by ``safewalk.estimation.online``), a contact
+detector driven by the controller's own signals, and a recorder that collects the samples the
+mass estimators need.
 
 Sign convention for the whole module: every force returned is the force the robot exerts ON
 THE BOX, in the world frame (``z`` up), the quantity :mod:`safewalk.estimation.mass` expects.
@@ -28,7 +29,6 @@ __all__ = [
     "WindowRecorder",
     "blend",
     "centroidal_interaction_force",
-    "impedance_interaction_force",
 ]
 
 
@@ -39,20 +39,6 @@ def _vector3(x: ArrayLike, name: str) -> NDArray[np.float64]:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return arr
-
-
-def _gain(k: ArrayLike, name: str) -> NDArray[np.float64]:
-    """A 3×3 gain matrix from a scalar, a diagonal (3,) or a full (3, 3) gain."""
-    arr = np.asarray(k, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    if arr.ndim == 0:
-        return float(arr) * np.eye(3)
-    if arr.shape == (3,):
-        return np.diag(arr)
-    if arr.shape == (3, 3):
-        return arr
-    raise ValueError(f"{name} must be a scalar or have shape (3,) or (3, 3), got {arr.shape}")
 
 
 def centroidal_interaction_force(
@@ -87,42 +73,6 @@ def centroidal_interaction_force(
     f_ground = _vector3(ground_force_nominal, "ground_force_nominal")
     g_vec = np.array([0.0, 0.0, -g])
     return f_ground - total_mass * (acc - g_vec)
-
-
-def impedance_interaction_force(
-    kp: ArrayLike,
-    kd: ArrayLike,
-    lam: ArrayLike,
-    e: ArrayLike,
-    e_dot: ArrayLike,
-    e_ddot: ArrayLike,
-) -> NDArray[np.float64]:
-    """Force on the box from the swing foot's task-space impedance, ``f^imp`` of the paper.
-
-    ``f_imp = K_p e + K_d ė + Λ ë`` with the tracking error ``e = x_des − x`` of the swing
-    foot. Sign: when the box holds the foot back, the foot lags its reference, ``e`` points
-    from the foot into the box, and the impedance pushes along ``+e``: ``f_imp`` is the force
-    ON THE BOX (the box pushes the foot along ``−e``).
-
-    Args:
-        kp: Stiffness ``K_p`` [N/m]: scalar, diagonal (3,) or (3, 3).
-        kd: Damping ``K_d`` [N·s/m]: scalar, diagonal (3,) or (3, 3).
-        lam: Task-space inertia ``Λ`` [kg]: scalar, diagonal (3,) or (3, 3).
-        e: Position error ``x_des − x`` [m], shape (3,).
-        e_dot: Velocity error [m/s], shape (3,).
-        e_ddot: Acceleration error [m/s²], shape (3,).
-
-    Returns:
-        The force on the box [N], shape (3,).
-
-    Raises:
-        ValueError: On NaN input or wrong shapes.
-    """
-    return (
-        _gain(kp, "kp") @ _vector3(e, "e")
-        + _gain(kd, "kd") @ _vector3(e_dot, "e_dot")
-        + _gain(lam, "lam") @ _vector3(e_ddot, "e_ddot")
-    )
 
 
 def blend(f_cm: ArrayLike, f_imp: ArrayLike, gamma: float) -> NDArray[np.float64]:

@@ -18,12 +18,14 @@ the constraint and contact forces must supply. Projected on the null space Z of 
 and stance-foot rows, the unknown constraint forces drop out and Zᵀ r = Zᵀ J_footᵀ f leaves the
 force f the swing foot receives, solved by least squares (`contact_force_from_residual`).
 
-Impedance estimate (the paper's f_imp, here from the joint side rather than with task-space
-gains K_p e + K_d ė + Λ ë, ``force.impedance_interaction_force``, whose gains this controller
-does not have): the swing leg's joint PD torque τ_PD (feed-forward excluded) is what the leg
-spends beyond its free motion; mapped to the foot with the leg's
-foot Jacobian J (3 × 5, the knee column including the tarsus it drives), the foot pushes on its
-surroundings with f_imp = (J Jᵀ)⁻¹ J τ_PD (the minimum-norm force that balances τ_PD). Blend:
+Impedance estimate (the paper's f_imp). The paper writes it in task space, f_imp = K_p e +
+K_d ė + Λ ë on the swing foot's tracking error e. This controller has no task-space impedance
+to read those gains from: the swing foot follows the IK's joint targets through joint PD gains,
+so the force the leg spends against a box shows up as joint PD torque, and the estimate is
+formed there. The swing leg's joint PD torque τ_PD (feed-forward excluded) is what the leg
+spends beyond its free motion; mapped to the foot with the leg's foot Jacobian J (3 × 5, the
+knee column including the tarsus it drives), the foot pushes on its surroundings with
+f_imp = (J Jᵀ)⁻¹ J τ_PD (the minimum-norm force that balances τ_PD). Blend:
 f̂ = γ f_cm + (1 − γ) f_imp.
 """
 
