@@ -134,7 +134,6 @@ class TestWindowRecorder:
             t = 0.001 * k
             rec.update(0, on, t, [k, 0.0, 0.0], [0.1 * k, 0.0, 9.0], [1.0, 2.0])
             rec.update("other", k == 2, t, [0.0, k, 0.0], [0.0, 0.0])
-        assert rec.ids == (0, "other")
         assert rec.n_samples(0) == 3 and rec.n_samples("other") == 1
         assert rec.n_samples("never") == 0
         episodes = rec.windows(0)

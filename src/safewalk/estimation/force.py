@@ -237,11 +237,6 @@ class WindowRecorder:
         self._has_acc: dict[Hashable, bool] = {}
         self._count: dict[Hashable, int] = {}
 
-    @property
-    def ids(self) -> tuple[Hashable, ...]:
-        """Obstacles with at least one recorded sample, in order of first contact."""
-        return tuple(self._episodes)
-
     def n_samples(self, obstacle_id: Hashable) -> int:
         """Samples recorded for ``obstacle_id`` (0 if none)."""
         return self._count.get(obstacle_id, 0)
