@@ -132,7 +132,8 @@ class HlipConfig:
         step_y_min: Smallest outward lateral step (leg-collision clamp) [m].
         step_y_max: Largest outward lateral step [m].
         speed_gain_rate: Per-step adaptation rate of the sagittal speed gain g, on the relative
-            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d (DESIGN.md 4d) [-].
+            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d
+            (``docs/design.md`` §5.12) [-].
         lateral_speed_gain_rate: The same for the lateral speed, averaged over two steps [-].
         speed_gain_max: Clamp on |g| [-].
         speed_gain_min_command: Smallest |v_d| at which g adapts [m/s].
@@ -238,8 +239,8 @@ class NavigationConfig:
         speed_max: Sagittal speed limit [m/s].
         lateral_speed_max: Lateral speed limit [m/s].
         backward_speed_max: Limit on walking backward [m/s]: the gait walks backward poorly
-            (DESIGN.md 4b item 11; measured: a 0.42 m/s retreat from inside a box's margin
-            after probing threw the robot over).
+            (measured: a 0.42 m/s retreat from inside a box's margin after probing threw the
+            robot over).
         ref_speed: Nominal speed of the spline reference [m/s].
         yaw_rate_max: Limit on the heading reference rate [rad/s].
         accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
@@ -345,8 +346,8 @@ class EstimationConfig:
             the median best fit over 20 random probing runs (range 0.15–0.45,
             ``benchmarks/estimation_sweep.py``).
         force_scale: Calibration factor on the force the mass estimators use, found with known
-            boxes by ``python benchmarks/calibrate_force.py`` (DESIGN.md 2: a force bias passes
-            straight into the mass) [-].
+            boxes by ``python benchmarks/calibrate_force.py`` (``docs/design.md`` §3: a force
+            bias passes straight into the mass) [-].
     """
 
     gamma: float = 0.3
@@ -491,7 +492,7 @@ class ControllerConfig:
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ValueError("controller.safety.rate_hz must divide controller.rates.planner_hz")
         # The Q-filter runs once per step: a cutoff at or above the step-rate Nyquist frequency
-        # 1/(2T) has no meaning (DESIGN.md 3 item 5).
+        # 1/(2T) has no meaning (``docs/design.md`` §4.5).
         period = self.hlip.t_ssp + self.hlip.t_dsp
         if self.dob.kind != "off" and not self.dob.cutoff_hz < 0.5 / period:
             raise ValueError(

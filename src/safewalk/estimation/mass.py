@@ -1,6 +1,6 @@
 """Mass of an unknown box from the interaction force of the foot that pushes it.
 
-Model (paper section 3.1, DESIGN.md section 3 item 6). A box of unknown mass ``m`` slides on a
+Model (paper section 3.1, ``docs/design.md`` §4.6). A box of unknown mass ``m`` slides on a
 horizontal floor with a known Coulomb coefficient ``μ``. The foot exerts the force
 ``f = (f_x, f_y, f_z)`` ON THE BOX, in the world frame with ``z`` up. The floor carries the
 weight and the vertical part of the push, ``N = m g − f_z``, so pressing down (``f_z < 0``)
@@ -21,9 +21,9 @@ Estimators (each returns a :class:`MassEstimate` carrying its sample count and u
   noise in the acceleration.
 * :func:`batch_estimate`: one least-squares fit over the window,
   ``m = Σ φ_iᵀ y_i / Σ φ_iᵀ φ_i``. Noise in ``a`` enters ``Σ φᵀφ`` squared and biases ``m``
-  low, so DESIGN.md asks for force and velocity (and acceleration) smoothed ALIKE before the
-  fit; :func:`~safewalk.estimation.samples.smooth` does that, and the caller decides whether
-  to use it.
+  low, so force and velocity (and acceleration) must be smoothed ALIKE before the fit
+  (``docs/design.md`` §3); :func:`~safewalk.estimation.samples.smooth` does that, and the
+  caller decides whether to use it.
 * :func:`impulse_momentum_estimate`: the model integrated over the sliding window needs no
   acceleration at all, only velocity differences; the most robust to the chattering box.
 * :func:`static_lower_bound`: the bound above for a box that did not move.
@@ -251,7 +251,7 @@ def batch_estimate(
     (``2n`` scalar equations, one parameter); it reflects scatter, not the bias below.
 
     Noise in the acceleration inflates ``Σ φᵀφ`` and biases ``m`` low (errors in variables);
-    DESIGN.md asks that ``f``, ``v`` and ``a`` be smoothed alike (see
+    ``f``, ``v`` and ``a`` must be smoothed alike (``docs/design.md`` §3; see
     :func:`~safewalk.estimation.samples.smooth`) before calling this. The signals are used as
     given.
 

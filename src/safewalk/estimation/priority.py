@@ -1,4 +1,4 @@
-"""Priority order of obstacles from their estimated masses (DESIGN.md section 3 item 7).
+"""Priority order of obstacles from their estimated masses (``docs/design.md`` §4.7).
 
 The safety filter protects the highest-priority obstacle strictly and may relax the lower
 ones. An obstacle whose mass is not yet known could be anything, so it stays at the highest

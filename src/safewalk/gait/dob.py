@@ -1,6 +1,6 @@
 """Disturbance observers (DOB) for the H-LIP step-to-step (S2S) stepping law.
 
-Per plane the S2S plant with disturbances is (paper §3.3, DESIGN §3 item 5)
+Per plane the S2S plant with disturbances is (paper §3.3, ``docs/design.md`` §4.5)
 
     x_{k+1} = A x_k + B (u_k + d_k) + w_k,   y_k = C x_k,   C = [0, 1],
 
@@ -47,8 +47,8 @@ system [x; δ] (δ constant) is ``δ̂ ← a δ̂ + (1 − a) r`` (for order 1; 
 DOB otherwise, so the two variants compare at equal bandwidth). For order 1 this equals the
 steady-state Kalman filter of a random-walk δ seen through white residual noise with
 process/measurement variance ratio (1 − a)²/a. A scalar step cannot cancel a 2-D δ
-(DESIGN §3.5): the correction instead moves the target orbit to the period-1 orbit of the
-disturbed model, ``x' = x^H + M (B Δu + δ̂)``, ``M = (I − A)⁻¹``, and returns
+(``docs/design.md`` §4.5): the correction instead moves the target orbit to the period-1 orbit
+of the disturbed model, ``x' = x^H + M (B Δu + δ̂)``, ``M = (I − A)⁻¹``, and returns
 ``Δu + K (x^H − x')``. Two choices of the mean-step change Δu:
 
 * ``hold="velocity"``: split δ̂ = B d̂ + w⊥ with C M w⊥ = 0 (w⊥ leaves the orbit's pre-impact

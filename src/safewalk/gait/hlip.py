@@ -14,7 +14,7 @@ double support (DSP) lets the COM coast at constant velocity for T_DSP (p̈ = 0)
 pendulum p̈ = λ²p runs for T_SSP. Both shifts act on ``p`` only, so their order is immaterial.
 
 A discrete map is stable when its spectral radius is below one (Schur), which is what the
-paper's "Hurwitz" must mean for ``A + B K`` (DESIGN §3 item 3).
+paper's "Hurwitz" must mean for ``A + B K`` (``docs/design.md`` §4.3).
 """
 
 from __future__ import annotations
@@ -261,7 +261,7 @@ def mid_stance_offset(model: HlipModel, width: float) -> float:
     negative for a positive width. In the right-foot stance the offset is its negative (the
     orbit at zero velocity is mirror-symmetric). Computed by flowing x_b back T_SSP/2; in closed
     form p_mid = −width / ((2 + T_DSP σ) cosh(λ T_SSP/2)) with σ = λ tanh(λ T_SSP/2), which is
-    −(W/2)/cosh(λ T_SSP/2) for T_DSP = 0 (DESIGN §4b item 5).
+    −(W/2)/cosh(λ T_SSP/2) for T_DSP = 0 (``docs/design.md`` §5.5).
 
     Args:
         model: H-LIP parameters.

@@ -66,7 +66,7 @@ class SwingTrajectory:
     Vertical, with zmax = ``apex_height`` and d = ``strike_depth``:
 
         z(s) = ground_z + Z(s) + (start_z − ground_z)(1 − b(s)),
-        Z = Bezier [0, 0, zmax/3, zmax, zmax, zmax/2, 0, 0, −d]  (DESIGN §4b item 7),
+        Z = Bezier [0, 0, zmax/3, zmax, zmax, zmax/2, 0, 0, −d]  (``docs/design.md`` §5.7),
 
     so the foot leaves from its actual height (the blend fades the lift-off offset with the
     same zero-slope profile as xy) and ends d below the floor so that it surely strikes.

@@ -4,14 +4,14 @@ Planning model (paper section 3.2): the horizontal base position φ ∈ ℝ² is
 
     x = [φ, φ̇] ∈ ℝ⁴,    φ̈ = u ∈ ℝ²  (u in m/s²).
 
-Barrier (DESIGN.md 3, erratum 1: the printed sign is positive *inside* the disk, so it is
+Barrier (``docs/design.md`` §4.1: the printed sign is positive *inside* the disk, so it is
 flipped here): for an obstacle with centre B, circumscribed radius r and margin ζ,
 
     h(x) = ‖φ − B‖² − (r² + ζ)   [m²],
 
 so h ≥ 0 ⇔ ‖φ − B‖ ≥ √(r² + ζ), the safe set being the outside of the inflated disk.
 
-Relative-degree formulation (DESIGN.md 3, erratum 2; issue 4). With u an acceleration,
+Relative-degree formulation (``docs/design.md`` §4.2). With u an acceleration,
 ḣ = 2(φ − B)ᵀ(φ̇ − Ḃ) does not depend on u: h has relative degree 2, and the printed condition
 "ḣ(x, u) ≥ −α(h)" is not a constraint on u at all. This module uses the exponential
 (higher-order) CBF of Nguyen & Sreenath / Xiao & Belta:

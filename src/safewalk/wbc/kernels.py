@@ -2,11 +2,11 @@
 
 The same algebra in plain numpy (``tests/wbc_reference.py``, the reference the tests check
 these kernels against) spends most of its 40–90 µs per call in Python and LAPACK-wrapper
-overhead on matrices of at most 24×32. These kernels do the same math
-in compiled loops, including the compact SVDs (a one-sided Jacobi SVD: LAPACK's ``gesdd``
-through numba costs ~16 µs on a 12×10 matrix, mostly fixed overhead), and the fused
-:func:`wbc_solve_nb` does a whole planner tick's algebra in one call (DESIGN.md 4b item 9: the
-Python glue of ~20 array hand-overs per call was a third of the prototype's planner cost).
+overhead on matrices of at most 24×32. These kernels do the same math in compiled loops,
+including the compact SVDs (a one-sided Jacobi SVD: LAPACK's ``gesdd`` through numba costs
+~16 µs on a 12×10 matrix, mostly fixed overhead), and the fused :func:`wbc_solve_nb` does a
+whole planner tick's algebra in one call (``docs/design.md`` §5.9; the Python glue of ~20 array
+hand-overs per call was a third of the prototype's planner cost).
 
 Conventions shared by every kernel:
 
@@ -360,8 +360,8 @@ def gravity_feedforward_nb(
 
     Static balance S τ + J_hᵀ λ = c projected onto null(J_h) drops the constraint forces λ.
     The (r, nu) system is solved in the least-squares, minimum-norm sense with singular values
-    σ_i ≤ rcond·σ_max discarded, as ``np.linalg.lstsq(lhs, rhs, rcond)`` does (DESIGN.md 4b
-    item 10: no regularised normal equations). Passive motors are zeroed after the solve.
+    σ_i ≤ rcond·σ_max discarded, as ``np.linalg.lstsq(lhs, rhs, rcond)`` does (``docs/design.md``
+    §5.10: no regularised normal equations). Passive motors are zeroed after the solve.
 
     Args:
         basis: Z for the feed-forward constraint set, shape (n, r).

@@ -1,8 +1,8 @@
 """The controller's view of the boxes: noisy pose and twist, and their footprint geometry.
 
-This is the only path from the simulated boxes to the controller (DESIGN.md 1): it reads each
-box's free joint (pose and twist) and nothing else, so the controller never sees a box's mass
-or any MuJoCo contact force.
+This is the only path from the simulated boxes to the controller (``docs/design.md`` §1): it
+reads each box's free joint (pose and twist) and nothing else, so the controller never sees a
+box's mass or any MuJoCo contact force.
 
 MuJoCo conventions used here (checked against ``mj_objectVelocity`` in
 ``tests/test_perception.py``): a free joint's ``qpos`` is ``[p, q]``, the body origin in the

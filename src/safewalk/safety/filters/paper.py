@@ -32,9 +32,10 @@ class PaperFilter(SafetyFilter):
     H = I + W A₂ᵀA₂, f = −(u^d + W A₂ᵀA₂ u^i). With several conditions in a level, δ is a
     vector and W‖δ‖² its squared norm (the paper has one obstacle per level).
 
-    This is a weighted least squares, not a strict priority (DESIGN.md 3, item 4): the secondary
-    may be violated when it need not be, motion along ∇h₂ is penalised even when h₂ is far and
-    inactive, and since a₂ = 2(φ − B₂) the effective weight W‖a₂‖² grows with distance².
+    This is a weighted least squares, not a strict priority (``docs/design.md`` §4.4): the
+    secondary may be violated when it need not be, motion along ∇h₂ is penalised even when h₂
+    is far and inactive, and since a₂ = 2(φ − B₂) the effective weight W‖a₂‖² grows with
+    distance².
 
     The paper does not say what u^i is when the secondary is infeasible with the bounds; here
     stage 1 is then re-solved without the bounds (only A₂u^i matters), and if that fails too
