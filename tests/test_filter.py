@@ -263,7 +263,7 @@ def test_paper_filter_matches_exact_qp(primary, secondary, u_d, weight, u_max, x
 @pytest.mark.parametrize(
     ("primary", "secondary", "u_d", "weight", "u_max"),
     [
-        # Primary active, secondary inactive: the W term bends u (DESIGN.md 3, item 4).
+        # Primary active, secondary inactive: the W term bends u (docs/design.md §4.4).
         (((-1.6, -0.6), 1.0), ((1.2, -2.0), -4.0), (2.0, 0.5), 1.0, 3.0),
         # Both active, the secondary traded off (relaxed).
         (((-2.0, -0.6), 0.5), ((-2.0, 0.6), 1.5), (3.0, 0.0), 0.5, 3.0),
