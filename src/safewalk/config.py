@@ -107,6 +107,11 @@ _SAFETY_RANGES = {
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10)}
 
 
+SteppingGain = Literal["lqr", "deadbeat"]
+"""How the H-LIP stepping gain is designed (``HlipConfig.stepping_gain``)."""
+STEPPING_GAINS: tuple[SteppingGain, ...] = get_args(SteppingGain)
+
+
 @dataclass(frozen=True)
 class HlipConfig:
     """H-LIP step-to-step model and stepping law.
@@ -116,13 +121,19 @@ class HlipConfig:
         t_ssp: Single-support duration [s].
         t_dsp: Double-support duration of the H-LIP model [s] (0 = plain LIP).
         step_width: Nominal lateral distance between the feet on the P2 orbit [m].
+        stepping_gain: Design of the stepping gain K [1, s] of u = u^H + K (x − x^H):
+            ``"lqr"`` (the discrete LQR of ``lqr_q`` and ``lqr_r``, the shipped gait) or
+            ``"deadbeat"`` (K = [1, T_DSP + coth(λ T_SSP)/λ], λ = √(g/z0): both eigenvalues
+            of A + B K are zero, so a pre-impact error is gone after two steps; the LQR
+            weights are then unused).
         lqr_q: Diagonal of the LQR state weight for (p, v).
         lqr_r: LQR input weight.
         step_x_max: Bound on the sagittal step length |u_x| [m].
         step_y_min: Smallest outward lateral step (leg-collision clamp) [m].
         step_y_max: Largest outward lateral step [m].
         speed_gain_rate: Per-step adaptation rate of the sagittal speed gain g, on the relative
-            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d (DESIGN.md 4d) [-].
+            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d
+            (``docs/design.md`` §5.12) [-].
         lateral_speed_gain_rate: The same for the lateral speed, averaged over two steps [-].
         speed_gain_max: Clamp on |g| [-].
         speed_gain_min_command: Smallest |v_d| at which g adapts [m/s].
@@ -132,6 +143,7 @@ class HlipConfig:
     t_ssp: float = 0.35
     t_dsp: float = 0.0
     step_width: float = 0.27
+    stepping_gain: SteppingGain = "lqr"
     lqr_q: tuple[float, float] = (1.0, 0.5)
     lqr_r: float = 4.0
     step_x_max: float = 0.6
@@ -143,6 +155,10 @@ class HlipConfig:
     speed_gain_min_command: float = 0.1
 
     def __post_init__(self) -> None:
+        if self.stepping_gain not in STEPPING_GAINS:
+            raise ValueError(f"controller.hlip.stepping_gain must be one of "
+                             f"{', '.join(repr(g) for g in STEPPING_GAINS)}, "
+                             f"got {self.stepping_gain!r}")
         _check_ranges("hlip", self, _HLIP_RANGES)
         if not 0.0 <= self.step_y_min < self.step_y_max:
             raise ValueError("controller.hlip.step_y_min must satisfy 0 <= step_y_min < step_y_max")
@@ -223,8 +239,8 @@ class NavigationConfig:
         speed_max: Sagittal speed limit [m/s].
         lateral_speed_max: Lateral speed limit [m/s].
         backward_speed_max: Limit on walking backward [m/s]: the gait walks backward poorly
-            (DESIGN.md 4b item 11; measured: a 0.42 m/s retreat from inside a box's margin
-            after probing threw the robot over).
+            (measured: a 0.42 m/s retreat from inside a box's margin after probing threw the
+            robot over).
         ref_speed: Nominal speed of the spline reference [m/s].
         yaw_rate_max: Limit on the heading reference rate [rad/s].
         accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
@@ -330,8 +346,8 @@ class EstimationConfig:
             the median best fit over 20 random probing runs (range 0.15–0.45,
             ``benchmarks/estimation_sweep.py``).
         force_scale: Calibration factor on the force the mass estimators use, found with known
-            boxes by ``python benchmarks/calibrate_force.py`` (DESIGN.md 2: a force bias passes
-            straight into the mass) [-].
+            boxes by ``python benchmarks/calibrate_force.py`` (``docs/design.md`` §3: a force
+            bias passes straight into the mass) [-].
     """
 
     gamma: float = 0.3
@@ -476,7 +492,7 @@ class ControllerConfig:
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ValueError("controller.safety.rate_hz must divide controller.rates.planner_hz")
         # The Q-filter runs once per step: a cutoff at or above the step-rate Nyquist frequency
-        # 1/(2T) has no meaning (DESIGN.md 3 item 5).
+        # 1/(2T) has no meaning (``docs/design.md`` §4.5).
         period = self.hlip.t_ssp + self.hlip.t_dsp
         if self.dob.kind != "off" and not self.dob.cutoff_hz < 0.5 / period:
             raise ValueError(

@@ -1,6 +1,6 @@
 """Disturbance observers (DOB) for the H-LIP step-to-step (S2S) stepping law.
 
-Per plane the S2S plant with disturbances is (paper §3.3, DESIGN §3 item 5)
+Per plane the S2S plant with disturbances is (paper §3.3, ``docs/design.md`` §4.5)
 
     x_{k+1} = A x_k + B (u_k + d_k) + w_k,   y_k = C x_k,   C = [0, 1],
 
@@ -47,8 +47,8 @@ system [x; δ] (δ constant) is ``δ̂ ← a δ̂ + (1 − a) r`` (for order 1; 
 DOB otherwise, so the two variants compare at equal bandwidth). For order 1 this equals the
 steady-state Kalman filter of a random-walk δ seen through white residual noise with
 process/measurement variance ratio (1 − a)²/a. A scalar step cannot cancel a 2-D δ
-(DESIGN §3.5): the correction instead moves the target orbit to the period-1 orbit of the
-disturbed model, ``x' = x^H + M (B Δu + δ̂)``, ``M = (I − A)⁻¹``, and returns
+(``docs/design.md`` §4.5): the correction instead moves the target orbit to the period-1 orbit
+of the disturbed model, ``x' = x^H + M (B Δu + δ̂)``, ``M = (I − A)⁻¹``, and returns
 ``Δu + K (x^H − x')``. Two choices of the mean-step change Δu:
 
 * ``hold="velocity"``: split δ̂ = B d̂ + w⊥ with C M w⊥ = 0 (w⊥ leaves the orbit's pre-impact
@@ -158,21 +158,6 @@ class QFilter:
             )
         return cls(math.exp(-2.0 * math.pi * cutoff_hz * step_period), order)
 
-    def transfer_function(self) -> tuple[FloatArray, FloatArray]:
-        """Q(z) = (1 − a)ⁿ z^{n−1} / (z − a)ⁿ as polynomial coefficients in descending z.
-
-        Returns:
-            ``(num, den)``, lengths n and n + 1.
-        """
-        num = np.zeros(self.order)
-        num[0] = (1.0 - self.pole) ** self.order
-        return num, np.poly(np.full(self.order, self.pole))
-
-    @property
-    def poles(self) -> FloatArray:
-        """Poles of Q(z): a, n times."""
-        return np.full(self.order, self.pole)
-
 
 @dataclass(frozen=True)
 class VelocityInverse:
@@ -207,24 +192,6 @@ class VelocityInverse:
     def __call__(self, y_next: Value, y: Value, y_prev: Value) -> Value:
         """Step input [m] between the pre-impact velocities ``y`` and ``y_next`` [m/s]."""
         return (y_next - self.tau * y + self.det * y_prev) / self.b2
-
-
-def velocity_transfer_function(model: HlipModel) -> tuple[FloatArray, FloatArray]:
-    """Nominal P_n(z) = C (zI − A)⁻¹ B with C = [0, 1], from the model's A and B.
-
-    For a 2×2 A, C adj(zI − A) B = b₂ z + (a₂₁ b₁ − a₁₁ b₂) and det(zI − A) = z² − tr(A) z + det A.
-    The constant numerator term is zero for every H-LIP (A e₁ = −B).
-
-    Args:
-        model: H-LIP parameters.
-
-    Returns:
-        ``(num, den)`` in descending powers of z, lengths 2 and 3.
-    """
-    a, b = model.A, model.B
-    num = np.array([b[1], a[1, 0] * b[0] - a[0, 0] * b[1]])
-    den = np.array([1.0, -np.trace(a), np.linalg.det(a)])
-    return num, den
 
 
 class StepObserver(Protocol):

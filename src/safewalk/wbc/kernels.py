@@ -1,11 +1,12 @@
-"""Numba kernels of the whole-body controller's linear algebra (``projection.py`` compiled).
+"""Numba kernels of the whole-body controller's linear algebra.
 
-The numpy reference in :mod:`safewalk.wbc.projection` spends most of its 40–90 µs per call in
-Python and LAPACK-wrapper overhead on matrices of at most 24×32. These kernels do the same math
-in compiled loops, including the compact SVDs (a one-sided Jacobi SVD: LAPACK's ``gesdd``
-through numba costs ~16 µs on a 12×10 matrix, mostly fixed overhead), and the fused
-:func:`wbc_solve_nb` does a whole planner tick's algebra in one call (DESIGN.md 4b item 9: the
-Python glue of ~20 array hand-overs per call was a third of the prototype's planner cost).
+The same algebra in plain numpy (``tests/wbc_reference.py``, the reference the tests check
+these kernels against) spends most of its 40–90 µs per call in Python and LAPACK-wrapper
+overhead on matrices of at most 24×32. These kernels do the same math in compiled loops,
+including the compact SVDs (a one-sided Jacobi SVD: LAPACK's ``gesdd`` through numba costs
+~16 µs on a 12×10 matrix, mostly fixed overhead), and the fused :func:`wbc_solve_nb` does a
+whole planner tick's algebra in one call (``docs/design.md`` §5.9; the Python glue of ~20 array
+hand-overs per call was a third of the prototype's planner cost).
 
 Conventions shared by every kernel:
 
@@ -15,7 +16,7 @@ Conventions shared by every kernel:
 * Shapes are checked and a mismatch raises ``ValueError`` instead of reading out of bounds
   (numba does not bounds-check indexing).
 * A truncated pseudo-inverse keeps the singular values σ_i > rcond·σ_max, exactly the rule of
-  ``np.linalg.lstsq`` and of :func:`~safewalk.wbc.projection.projected_ik`.
+  ``np.linalg.lstsq`` and of the reference's ``projected_ik``.
 * A non-finite matrix reaching an SVD raises ``ValueError`` (the reference raises
   ``LinAlgError``) rather than silently truncating everything to rank 0; non-finite errors,
   velocities or bias forces propagate into the outputs as in the reference.
@@ -359,8 +360,8 @@ def gravity_feedforward_nb(
 
     Static balance S τ + J_hᵀ λ = c projected onto null(J_h) drops the constraint forces λ.
     The (r, nu) system is solved in the least-squares, minimum-norm sense with singular values
-    σ_i ≤ rcond·σ_max discarded, as ``np.linalg.lstsq(lhs, rhs, rcond)`` does (DESIGN.md 4b
-    item 10: no regularised normal equations). Passive motors are zeroed after the solve.
+    σ_i ≤ rcond·σ_max discarded, as ``np.linalg.lstsq(lhs, rhs, rcond)`` does (``docs/design.md``
+    §5.10: no regularised normal equations). Passive motors are zeroed after the solve.
 
     Args:
         basis: Z for the feed-forward constraint set, shape (n, r).
