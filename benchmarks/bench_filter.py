@@ -1,4 +1,4 @@
-"""Per-call latency of the safety filters with two obstacles (issue 4, item 5).
+"""Per-call latency of the safety filters with two obstacles.
 
 Run: ``python benchmarks/bench_filter.py [--calls N]``. Prints median and 99th percentile in µs
 of: the CBF rows (two `barrier_constraint` calls); each filter's ``__call__`` on three states: clear

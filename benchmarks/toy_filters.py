@@ -3,7 +3,7 @@
 Run: ``python benchmarks/toy_filters.py``. The planner moves at 1 m/s towards an active primary
 disk while the secondary disk is 4 m away behind it (h₂ > 10 m², its condition slack by > 10):
 a strict priority ignores the secondary; the paper's weighted form still penalises motion along
-its gradient, W (a₂ᵀ(u − u^i))², and bends the input (issue 4, item 4; DESIGN.md 3, item 4).
+its gradient, W (a₂ᵀ(u − u^i))², and bends the input (docs/design.md §4.4).
 """
 
 from __future__ import annotations

@@ -23,7 +23,6 @@ def compared(tmp_path_factory):
     import io
 
     from compare_case import FPS, HEIGHT, SETS, WIDTH
-
     from safewalk.analysis import render
     from safewalk.cli import main
     from safewalk.world.scene import build_scene

@@ -101,7 +101,7 @@ def test_sliding_box_recovers_the_scenario_mu(elliptic, name):
 
 def test_pyramidal_cone_would_be_wrong_at_45_degrees():
     # The control that makes the diagonal cases above meaningful: the default pyramidal cone
-    # lets the box slide at a lower effective μ off the axes (DESIGN.md 2).
+    # lets the box slide at a lower effective μ off the axes (docs/design.md §3).
     pyramidal = push_experiment(mujoco.mjtCone.mjCONE_PYRAMIDAL)
     assert fitted_mu(pyramidal, "mu60-x") == pytest.approx(0.6, rel=0.03)
     assert fitted_mu(pyramidal, "mu60-diag") < 0.85 * 0.6

@@ -5,6 +5,7 @@ import json
 import imageio_ffmpeg
 import numpy as np
 import pytest
+
 from compare_case import FPS, HEIGHT, WIDTH
 
 

@@ -6,8 +6,8 @@ from dataclasses import replace
 import matplotlib.image
 import numpy as np
 import pytest
-from compare_case import FPS
 
+from compare_case import FPS
 from safewalk.cli import main
 from safewalk.experiments import compare
 from safewalk.experiments.compare.jobs import simulate

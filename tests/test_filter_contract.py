@@ -21,9 +21,6 @@ from safewalk.safety.filters import FILTERS, FilterResult, SafetyFilter
 U_MAX = 0.5  # the planner's default acceleration bound [m/s²]
 K_BRAKE = 1.5  # not the default, so that a filter ignoring the configured gain fails [1/s]
 VIOLATION = 2e-6  # DAQP's primal tolerance 1e-6, with round-off headroom [m²/s²]
-# A bound DAQP makes active comes out of its arithmetic, not as the bound itself: measured up to
-# 1.4e-14 m/s² beyond it.
-ROUND_OFF = 1e-12
 NAMES = list(FILTERS)
 
 
@@ -107,7 +104,7 @@ def test_input_bounds_hold_and_the_result_describes_every_level(name, problem, u
     levels = planner_levels(filt, rows, order, u_d)
     res = filt(x, u_d, levels)
     assert isinstance(res, FilterResult)
-    assert np.all(np.abs(res.u) <= U_MAX + ROUND_OFF)
+    assert np.all(np.abs(res.u) <= U_MAX)  # the box is hard: clamped, not within a tolerance
     assert res.status in ("ok", "relaxed", "fallback")
     assert len(res.slack) == len(res.active) == len(levels)
 

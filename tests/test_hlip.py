@@ -22,7 +22,7 @@ from safewalk.gait.hlip import (
 )
 from safewalk.geometry import GRAVITY
 
-# The DESIGN §4 reference gait.
+# A reference gait of public Cassie H-LIP controllers (z0 0.75 m, T_SSP 0.35 s, T_DSP 0.05 s).
 REF = HlipModel(z0=0.75, t_ssp=0.35, t_dsp=0.05)
 
 
@@ -70,7 +70,7 @@ def test_model_accepts_zero_dsp():
 
 def test_model_derived_quantities():
     assert REF.lam == pytest.approx(math.sqrt(GRAVITY / 0.75))
-    assert REF.lam == pytest.approx(3.617, abs=5e-4)  # DESIGN §4 oracle
+    assert REF.lam == pytest.approx(3.617, abs=5e-4)  # published reference value
     assert REF.step_period == pytest.approx(0.40)
 
 
@@ -153,7 +153,7 @@ def test_spectral_radius():
 
 def test_deadbeat_gain_oracle_and_nilpotent_closed_loop():
     k = deadbeat_gain(REF)
-    np.testing.assert_allclose(k, [1.0, 0.374], atol=5e-4)  # DESIGN §4 oracle
+    np.testing.assert_allclose(k, [1.0, 0.374], atol=5e-4)  # published reference value
     closed = REF.A + np.outer(REF.B, k)
     np.testing.assert_allclose(closed @ closed, np.zeros((2, 2)), atol=1e-12)
 
@@ -170,7 +170,7 @@ def riccati_by_iteration(a, b, q, r, iterations=500):
 
 def test_lqr_gain_design_oracle():
     k = lqr_gain(REF)
-    # DESIGN §4 quotes K ≈ [0.95, 0.32]; the exact value is [0.9528, 0.3230].
+    # Public controllers quote K ≈ [0.95, 0.32]; the exact value is [0.9528, 0.3230].
     np.testing.assert_allclose(k, [0.95, 0.32], atol=5e-3)
     np.testing.assert_allclose(k, riccati_by_iteration(REF.A, REF.B, np.diag([1.0, 0.5]), 4.0))
     assert spectral_radius(REF.A + np.outer(REF.B, k)) < 1.0
@@ -282,7 +282,7 @@ def test_p2_orbit_in_place_closed_form_and_sides(model):
 
 
 def test_mid_stance_offset_design_closed_form():
-    model = HlipModel(0.80, 0.35)  # T_DSP = 0 as in DESIGN §4b
+    model = HlipModel(0.80, 0.35)  # T_DSP = 0, as the shipped gait (docs/design.md §5.7)
     width = 0.27
     expected = -(width / 2.0) / math.cosh(0.5 * model.lam * model.t_ssp)
     assert mid_stance_offset(model, width) == pytest.approx(expected, rel=1e-12)

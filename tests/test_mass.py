@@ -1,4 +1,4 @@
-"""Mass estimators against closed-form synthetic pushes (issue 3 item 5)."""
+"""Mass estimators against closed-form synthetic pushes ."""
 
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def test_noise_degrades_gracefully(seed):
     err = {k: abs(e.mass_kg / m - 1.0) for k, e in (("b", batch), ("i", impulse), ("p", paper_raw))}
     assert err["b"] < 0.15
     assert err["i"] < 0.03
-    # The per-sample average on raw signals is the worst (DESIGN: 30–45 % low in MuJoCo).
+    # The per-sample average on raw signals is the worst (30–45 % low in MuJoCo, docs/design.md §3).
     assert err["p"] > max(err["b"], err["i"])
 
 

@@ -1,5 +1,5 @@
 """Same scenario, method and seed: bit-identical metrics, in-process, in a fresh interpreter and
-on sweep workers; results survive a kill at any moment whole or not at all (issue 8, items 3-4).
+on sweep workers; results survive a kill at any moment whole or not at all.
 """
 
 import json

@@ -1,5 +1,5 @@
 """Faults injected at run time: each ends or degrades the episode with a named status, a
-summary entry and one log line, and never escapes as an exception (issue 8, item 2)."""
+summary entry and one log line, and never escapes as an exception."""
 
 import dataclasses
 import json

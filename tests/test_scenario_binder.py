@@ -7,7 +7,6 @@ from typing import Literal
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scenario_files import BASE, _toml_dict, error_of, write
 
 from safewalk.config import HlipConfig, Range
 from safewalk.scenario import (
@@ -18,6 +17,7 @@ from safewalk.scenario import (
     scenario_to_toml,
 )
 from safewalk.scenario.binder import build, check_ranges, describe
+from scenario_files import BASE, _toml_dict, error_of, write
 
 
 def test_unknown_key_with_hint_and_line(tmp_path):

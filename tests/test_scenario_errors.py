@@ -1,8 +1,7 @@
 """ScenarioError: one line naming source, line and key, intact across processes."""
 
-from scenario_files import BASE, error_of, write
-
 from safewalk.scenario.errors import ScenarioError, display_key
+from scenario_files import BASE, error_of, write
 
 
 def test_error_survives_pickling(tmp_path):

@@ -1,7 +1,5 @@
 """Loading: built-in names and files, sources and their errors, no shared state."""
 
-from scenario_files import BASE, error_of, write
-
 from safewalk.config import ControllerConfig
 from safewalk.scenario import (
     Obstacle,
@@ -9,6 +7,7 @@ from safewalk.scenario import (
     load_scenario,
     scenario_from_dict,
 )
+from scenario_files import BASE, error_of, write
 
 
 def test_builtin_names():

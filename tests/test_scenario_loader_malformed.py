@@ -4,7 +4,7 @@ Each case mutates the resolved paper scenario in one way a user could get wrong 
 NaN, ±inf, a negative or huge number, an empty array, an unknown key, a duplicate name,
 overlapping boxes, the goal inside a box), writes it as a TOML file and runs
 ``safewalk scenario show FILE``, which validates exactly as ``run`` does: exit code 2, one line
-``safewalk: error: FILE:LINE: KEY: ...`` on stderr, nothing on stdout, no traceback (issue 8).
+``safewalk: error: FILE:LINE: KEY: ...`` on stderr, nothing on stdout, no traceback.
 """
 
 import copy

@@ -1,11 +1,11 @@
 """``--set KEY=VALUE``: dotted keys, items by name or index, errors naming the override."""
 
 import pytest
-from scenario_files import error_of
 
 from safewalk.scenario import (
     load_scenario,
 )
+from scenario_files import error_of
 
 
 def test_override_top_level_values():

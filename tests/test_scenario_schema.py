@@ -4,7 +4,6 @@ import dataclasses
 import math
 
 import pytest
-from scenario_files import BASE, BOX, error_of, write
 
 from safewalk.scenario import (
     ROBOT_RADIUS_M,
@@ -15,6 +14,7 @@ from safewalk.scenario import (
     ScenarioError,
     load_scenario,
 )
+from scenario_files import BASE, BOX, error_of, write
 
 
 @pytest.mark.parametrize("value", ["-1.0", "0.0", "nan", "inf", "1e9", '"ten"', "true"])

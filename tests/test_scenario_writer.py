@@ -2,8 +2,6 @@
 
 import json
 
-from scenario_files import _toml_dict, write
-
 from safewalk.scenario import (
     builtin_names,
     load_scenario,
@@ -11,6 +9,7 @@ from safewalk.scenario import (
     scenario_to_dict,
     scenario_to_toml,
 )
+from scenario_files import _toml_dict, write
 
 
 def test_every_builtin_round_trips():

@@ -316,7 +316,14 @@ class SafetyFilter(abc.ABC):
         flags: tuple[int, ...],
         status: str | None,
     ) -> FilterResult:
-        """Assemble the result; status None means "ok" or "relaxed" from the violations."""
+        """Assemble the result; status None means "ok" or "relaxed" from the violations.
+
+        The input is clamped to the box |u_j| ≤ u_max,j first: the box is a hard bound, and
+        the solvers and polygon stages may land outside it by their tolerances (measured: 4e-9
+        m/s² past it from the lexicographic polygon stages).
+        """
+        u0 = min(max(u0, -self._umax0), self._umax0)
+        u1 = min(max(u1, -self._umax1), self._umax1)
         rows = self._rows
         slack = []
         active = []
