@@ -7,7 +7,6 @@ know reaches the controller: the boxes' perceived pose, twist and size, and thei
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
 from safewalk.behaviour.command import Behaviour
@@ -26,15 +25,6 @@ from safewalk.scenario import Scenario
 from safewalk.wbc.whole_body import WholeBodyController
 from safewalk.world.perception import BoxObserver, BoxPerception
 from safewalk.world.scene import Scene
-
-
-def _orientation_error(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector e with R(q_des) = exp([e]×) R(q) [rad] (MuJoCo's log map)."""
-    local = np.zeros(3)
-    mujoco.mju_subQuat(local, q_des, q)  # log(q⁻¹ q_des), in the frame of q
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, q)
-    return mat.reshape(3, 3) @ local
 
 
 def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed: int = 0,
@@ -71,7 +61,7 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     gait = GaitScheduler(stepping.model, cfg.hlip.step_width, cfg.hlip.z0, cfg.swing,
                          scene.floor_height, robot.foot_radius)
     wbc = WholeBodyController(robot, cfg.task, cfg.gains, frame, cfg.hlip.z0,
-                              scene.floor_height, _orientation_error)
+                              scene.floor_height)
 
     interaction = probe = None
     if probing:

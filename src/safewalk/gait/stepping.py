@@ -15,7 +15,6 @@ which biases the realised speed like a wrong gain (``docs/design.md`` §5.12).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -31,6 +30,7 @@ from safewalk.gait.hlip import (
     lqr_gain,
     p1_orbit,
     p2_orbit,
+    predict_preimpact,
 )
 from safewalk.geometry import HeadingFrame
 
@@ -130,8 +130,8 @@ class SteppingLaw:
         """Pre-impact state per plane, predicted to the nominal end of the step.
 
         The COM relative to the stance pivot in the heading frame, flowed in closed form for
-        the time left, max(T_SSP − t, 0) (past it, the measured state is the best estimate).
-        Scalar math: this runs every control tick.
+        the time left, max(T_SSP − t, 0) (past it, the measured state is the best estimate):
+        ``safewalk.gait.hlip.predict_preimpact`` per plane, scalar math.
 
         Args:
             frame: The heading frame.
@@ -143,13 +143,11 @@ class SteppingLaw:
         Returns:
             The predicted pre-impact state.
         """
-        p_x, p_y = frame.local(com[0] - pivot[0], com[1] - pivot[1])
-        v_x, v_y = frame.local(com_velocity[0], com_velocity[1])
-        lam = self.model.lam
-        time_left = max(self.config.t_ssp - step_time, 0.0)
-        ch, sh = math.cosh(lam * time_left), math.sinh(lam * time_left)
-        return Preimpact(p_x * ch + v_x * sh / lam, p_x * lam * sh + v_x * ch,
-                         p_y * ch + v_y * sh / lam, p_y * lam * sh + v_y * ch)
+        p_x, p_y = frame.local(float(com[0] - pivot[0]), float(com[1] - pivot[1]))
+        v_x, v_y = frame.local(float(com_velocity[0]), float(com_velocity[1]))
+        lam, time_left = self.model.lam, self.config.t_ssp - step_time
+        return Preimpact(*predict_preimpact(p_x, v_x, time_left, lam),
+                         *predict_preimpact(p_y, v_y, time_left, lam))
 
     def plan(self, x_pre: Preimpact, command: NDArray[np.float64], swing: int) -> StepPlan:
         """Step of the current swing per plane: H-LIP law, observer correction, then limits.

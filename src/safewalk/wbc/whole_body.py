@@ -28,7 +28,6 @@ joint-side damping cannot see motion of the springs, so without it the body boun
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -37,7 +36,7 @@ from numpy.typing import NDArray
 from safewalk.biped import LEFT, RIGHT, Biped
 from safewalk.config import GainsConfig, TaskConfig
 from safewalk.gait.scheduler import SwingReference
-from safewalk.geometry import HeadingFrame, quat_mul, yaw_quat
+from safewalk.geometry import HeadingFrame, quat_error, quat_mul, yaw_quat
 from safewalk.wbc.kernels import wbc_solve_nb
 
 IK_RCOND = 1e-4
@@ -46,10 +45,6 @@ FF_RCOND_SINGLE = 1e-6
 """Relative cut-off of the feed-forward least squares in single support."""
 FF_RCOND_DOUBLE = 1e-3
 """Relative cut-off in double support, above the near-singular roll about the foot line."""
-
-OrientationError = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
-"""e = log(R(q_des) R(q)ᵀ) as a world-frame rotation vector [rad], from (q_des, q)."""
-
 
 class JointTargets(NamedTuple):
     """What the joint PD tracks until the next control tick.
@@ -84,17 +79,14 @@ class WholeBodyController:
         frame: The heading frame (the desired pelvis yaw; feet turned with it).
         com_height: COM height above the floor to hold in single support [m].
         ground_height: Height of the floor [m].
-        orientation_error: The rotation-vector error of two quaternions.
     """
 
     def __init__(self, robot: Biped, task: TaskConfig, gains: GainsConfig,
-                 frame: HeadingFrame, com_height: float, ground_height: float,
-                 orientation_error: OrientationError) -> None:
+                 frame: HeadingFrame, com_height: float, ground_height: float) -> None:
         self.robot = robot
         self.task = task
         self.com_height = com_height
         self.ground_height = ground_height
-        self._orientation_error = orientation_error
         # Desired orientations for the heading: pelvis level, each foot flat and turned with
         # the heading from its home orientation.
         self._pelvis_quat = yaw_quat(frame.yaw)
@@ -126,7 +118,7 @@ class WholeBodyController:
     def _pelvis_rows(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pelvis orientation rows and their damped error e + T_d (0 − ω) (world frame)."""
         robot = self.robot
-        err = self._orientation_error(self._pelvis_quat, robot.pelvis_quat)
+        err = quat_error(self._pelvis_quat, robot.pelvis_quat)
         omega = robot.pelvis_jac_rot @ robot.qvel
         return robot.pelvis_jac_rot, err - self.task.pelvis_damping_time * omega
 
@@ -162,7 +154,7 @@ class WholeBodyController:
         error[6:9] = swing.position - robot.swing_point[leg]
         swing_error = float(np.linalg.norm(error[6:9]))
         foot_axes = robot.foot_orientation_rows(leg)
-        error[9:] = foot_axes @ self._orientation_error(self._foot_quat[leg],
+        error[9:] = foot_axes @ quat_error(self._foot_quat[leg],
                                                         robot.swing_quat[leg])
         velocity[0:2] = robot.pelvis_jac_pos[:2] @ robot.qvel
         velocity[2:6] = 0.0
