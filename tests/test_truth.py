@@ -4,8 +4,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from safewalk.world.truth import box_geoms, contact_forces_on, contact_friction_coefficients
-from truth_checks import box_floor_friction_coefficients, floor_box_forces
+from safewalk.world.truth import box_geoms, contact_forces_on
+from truth_checks import (
+    box_floor_friction_coefficients,
+    contact_friction_coefficients,
+    floor_box_forces,
+)
 
 G = 9.81
 # Two stacked boxes (lower 1 kg, upper 2 kg) and a box with its own floor μ through a pair.

@@ -12,9 +12,24 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from safewalk.world.truth import FLOOR_GEOM, contact_forces_on, contact_friction_coefficients
+from safewalk.world.truth import FLOOR_GEOM, contact_forces_on
 
 GeomIds = Sequence[int] | NDArray[np.integer]
+
+
+def contact_friction_coefficients(model: mujoco.MjModel, data: mujoco.MjData, geoms_a: GeomIds,
+                                  geoms_b: GeomIds) -> NDArray[np.float64]:
+    """Tangential μ (``contact.friction[0]``) of the active contacts between two geom sets.
+
+    A contact matches when one geom is in ``geoms_a`` and the other in ``geoms_b``, in either
+    order: the μ MuJoCo actually uses, after combining the geoms' values (maximum) or taking an
+    explicit ``<pair>``'s. Active contacts are those with constraint rows (``efc_address ≥ 0``).
+    """
+    active = np.flatnonzero(data.contact.efc_address[:data.ncon] >= 0)
+    geom1, geom2 = data.contact.geom1[active], data.contact.geom2[active]
+    in_a, in_b = np.isin(geom1, geoms_a), np.isin(geom2, geoms_b)
+    swapped = np.isin(geom1, geoms_b) & np.isin(geom2, geoms_a)
+    return data.contact.friction[active[(in_a & in_b) | swapped], 0].copy()
 
 
 def _floor(model: mujoco.MjModel, floor_geom: int | None) -> int:

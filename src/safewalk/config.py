@@ -8,6 +8,8 @@ validates a user's table against these dataclasses generically (unknown keys, ty
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal, get_args
 
@@ -43,19 +45,34 @@ def positive(high: float, unit: str = "") -> Range:
     return Range(0.0, high, unit, open_low=True)
 
 
-def _check_ranges(owner: str, config: object, ranges: dict[str, Range]) -> None:
-    """Check each named field of ``config`` (a number or a tuple of numbers) against its range.
+def out_of_range(config: object, ranges: Mapping[str, Range]) -> tuple[str, str] | None:
+    """The first field of ``config`` outside its range, and why; None if all are inside.
 
-    Raises:
-        ValueError: Naming ``controller.<owner>.<key>``, the range and the value.
+    A field is a number or a tuple of numbers; each must be finite and in its range (so a range
+    open at infinity means "no upper limit", not that infinity is a value).
+
+    Returns:
+        ``(key, message)``, the message reading ``must have a value in [low, high] unit, got
+        value``; or None.
     """
     for key, bounds in ranges.items():
         value = getattr(config, key)
         values = value if isinstance(value, tuple) else (value,)
-        if not all(bounds.contains(v) for v in values):
+        if not all(math.isfinite(v) and bounds.contains(v) for v in values):
             entries = "each entry " if isinstance(value, tuple) else ""
-            raise ValueError(f"controller.{owner}.{key} must have {entries}a value in {bounds}, "
-                             f"got {value!r}")
+            return key, f"must have {entries}a value in {bounds}, got {value!r}"
+    return None
+
+
+def _check_ranges(owner: str, config: object, ranges: Mapping[str, Range]) -> None:
+    """Check each named field of ``config`` against its range (`out_of_range`).
+
+    Raises:
+        ValueError: Naming ``controller.<owner>.<key>``, the range and the value.
+    """
+    bad = out_of_range(config, ranges)
+    if bad is not None:
+        raise ValueError(f"controller.{owner}.{bad[0]} {bad[1]}")
 
 
 # The accepted range of every numeric parameter, per table (checked in ``__post_init__``).
@@ -410,11 +427,13 @@ class SafetyConfig:
         _check_ranges("safety", self, _SAFETY_RANGES)
 
 
-DOB_KINDS = ("off", "paper", "state")
+DobKind = Literal["off", "paper", "state"]
+DOB_KINDS: tuple[DobKind, ...] = get_args(DobKind)
 DobHold = Literal["velocity", "speed"]
 """What the state DOB's correction keeps (``DobConfig.hold``)."""
 DOB_HOLDS: tuple[DobHold, ...] = get_args(DobHold)
-DOB_STEP_INPUTS = ("measured", "commanded")
+DobStepInput = Literal["measured", "commanded"]
+DOB_STEP_INPUTS: tuple[DobStepInput, ...] = get_args(DobStepInput)
 
 
 @dataclass(frozen=True)
@@ -450,11 +469,11 @@ class DobConfig:
             (falls in 10 of 10 runs, 8 of them before probing), hence the default.
     """
 
-    kind: Literal["off", "paper", "state"] = "state"
+    kind: DobKind = "state"
     cutoff_hz: float = 0.4
     order: int = 2
     hold: DobHold = "velocity"
-    step_input: Literal["measured", "commanded"] = "measured"
+    step_input: DobStepInput = "measured"
 
     def __post_init__(self) -> None:
         if self.kind not in DOB_KINDS:

@@ -24,7 +24,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
-from safewalk.config import Range
+from safewalk.config import Range, out_of_range
 from safewalk.scenario.errors import KeyPath, ScenarioError
 
 __all__ = ["build", "check_ranges", "coerce", "describe", "did_you_mean", "unknown_key_error"]
@@ -85,13 +85,9 @@ def check_ranges(config: object, ranges: Mapping[str, Range]) -> None:
         ScenarioError: At the first field with a value outside its range, naming the range
             and the value (the wording of the :mod:`safewalk.config` checks).
     """
-    for key, bounds in ranges.items():
-        value = getattr(config, key)
-        values = value if isinstance(value, tuple) else (value,)
-        if not all(math.isfinite(v) and bounds.contains(v) for v in values):
-            entries = "each entry " if isinstance(value, tuple) else ""
-            raise ScenarioError(f"must have {entries}a value in {bounds}, got {value!r}",
-                                path=(key,))
+    bad = out_of_range(config, ranges)
+    if bad is not None:
+        raise ScenarioError(bad[1], path=(bad[0],))
 
 
 def coerce(tp: Any, value: object, path: KeyPath, default: object) -> object:

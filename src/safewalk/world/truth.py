@@ -42,7 +42,6 @@ __all__ = [
     "capsule_geoms",
     "capsule_segments",
     "contact_forces_on",
-    "contact_friction_coefficients",
     "disk_clearance",
     "robot_box_forces",
 ]
@@ -155,35 +154,6 @@ def robot_box_forces(
         ``(n_boxes, 3)`` forces [N].
     """
     return contact_forces_on(model, data, robot_geoms, box_geoms)
-
-
-def contact_friction_coefficients(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    geoms_a: Sequence[int] | NDArray[np.integer],
-    geoms_b: Sequence[int] | NDArray[np.integer],
-) -> NDArray[np.float64]:
-    """Tangential μ (``contact.friction[0]``) of the active contacts between two geom sets.
-
-    A contact matches when one geom is in ``geoms_a`` and the other in ``geoms_b``, in either
-    order. This is the μ MuJoCo actually uses for the contact, after combining the geoms' values
-    (maximum) or taking an explicit ``<pair>``'s.
-
-    Args:
-        model: Compiled model.
-        data: State after a collision pass (any step or forward).
-        geoms_a: First set of geom ids.
-        geoms_b: Second set of geom ids.
-
-    Returns:
-        ``(k,)`` coefficients of the ``k`` matching contacts (empty when there are none).
-    """
-    active = _active_contacts(data)
-    geom1 = data.contact.geom1[active]
-    geom2 = data.contact.geom2[active]
-    in_a, in_b = _membership(model, geoms_a), _membership(model, geoms_b)
-    match = (in_a[geom1] & in_b[geom2]) | (in_b[geom1] & in_a[geom2])
-    return data.contact.friction[active[match], 0].copy()
 
 
 def capsule_geoms(model: mujoco.MjModel, geoms: Sequence[int]) -> NDArray[np.intp]:
