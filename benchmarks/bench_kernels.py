@@ -42,6 +42,7 @@ from safewalk.wbc import kernels as nb
 print("import", time.perf_counter() - t0)
 rng = np.random.default_rng(0)
 jh, extra, task = rng.normal(size=(19, 32)), rng.normal(size=(1, 32)), rng.normal(size=(11, 32))
+jh[:4] = np.eye(4, 32, 8)  # locked springs
 e, v, c = rng.normal(size=11), rng.normal(size=11), rng.normal(size=32)
 dofs, mask = np.arange(10, dtype=np.int64), np.zeros(10, dtype=np.bool_)
 calls = [
@@ -51,7 +52,7 @@ calls = [
     ("gravity_feedforward_nb",
      lambda: nb.gravity_feedforward_nb(nb.nullspace_basis_nb(jh), dofs, c, mask, 1e-6)),
     ("wbc_solve_nb",
-     lambda: nb.wbc_solve_nb(jh, task, e, v, 1e-4, extra, True, dofs, c, mask, 1e-6)),
+     lambda: nb.wbc_solve_nb(jh, 14, task, e, v, 1e-4, extra, True, dofs, c, mask, 1e-6, 32)),
 ]
 for name, fn in calls:
     t0 = time.perf_counter()
@@ -77,6 +78,9 @@ def _cases(rng: np.random.Generator) -> list[tuple[str, Callable[[], object],
     toe_passive[4] = True
     for phase, m_ik, k, m_ff in (("SS", 19, 11, 20), ("DS", 24, 6, 20)):
         jh = rng.normal(size=(m_ik, NV))
+        # The closure (14 rows) comes first; its first 4 rows lock 4 spring dofs.
+        jh[:4] = 0.0
+        jh[np.arange(4), np.array([10, 11, 23, 24])] = 1.0
         task = rng.normal(size=(k, NV))
         err, vel = rng.normal(size=k), rng.normal(size=k)
         z = nb.nullspace_basis_nb(jh)
@@ -104,7 +108,9 @@ def _cases(rng: np.random.Generator) -> list[tuple[str, Callable[[], object],
                           lambda z=z, x=extra: nb.nullspace_reduce_nb(z, x)))
             ff_arg, extends = extra, True
         else:
-            ff_arg, extends = ff_jh, False
+            # The closure plus the feet's 6 force rows.
+            ff_arg, extends = np.ascontiguousarray(ff_jh[14:]), False
+            ff_jh = np.vstack((jh[:14], ff_arg))
 
         def reference(jh=jh, t=task, e=err, v=vel, a=ff_jh, p=passive) -> object:
             ref.projected_ik(t, ref.nullspace_basis(jh), e, v, IK_RCOND)
@@ -112,8 +118,8 @@ def _cases(rng: np.random.Generator) -> list[tuple[str, Callable[[], object],
 
         cases.append((f"{phase} whole tick (wbc_solve_nb)", reference,
                       lambda jh=jh, t=task, e=err, v=vel, f=ff_arg, x=extends, p=passive:
-                      nb.wbc_solve_nb(jh, t, e, v, IK_RCOND, f, x, MOTOR_DOFS, bias, p,
-                                      FF_RCOND)))
+                      nb.wbc_solve_nb(jh, 14, t, e, v, IK_RCOND, f, x, MOTOR_DOFS, bias, p,
+                                      FF_RCOND, NV)))
     return cases
 
 

@@ -100,14 +100,13 @@ def test_projected_ik_matches_reference(m, k, n):
     rng = np.random.default_rng(100 * m + k)
     jh, task = rng.normal(size=(m, n)), rng.normal(size=(k, n))
     err, vel = rng.normal(size=k), rng.normal(size=k)
-    dq, qdot, rank, sigma_min = nb.projected_ik_nb(task, nb.nullspace_basis_nb(jh), err, vel,
-                                                   1e-4)
-    # The reference gets numpy's basis: the step must not depend on the basis.
+    dq, qdot, rank = nb.projected_ik_nb(task, nb.nullspace_basis_nb(jh), err, vel, 1e-4)
+    # The reference gets numpy's basis: the step must not depend on the basis. (k ≤ n − m
+    # takes the Cholesky path, k > n − m the SVD path.)
     ref = projected_ik(task, nullspace_basis(jh), err, vel, rcond=1e-4)
     np.testing.assert_allclose(dq, ref.dq, atol=1e-9)
     np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9)
     assert rank == ref.rank == min(k, n - m)
-    assert sigma_min == pytest.approx(ref.sigma_min, rel=1e-9)
 
 
 @pytest.mark.parametrize(("rcond", "expected_rank"), [(1e-2, 1), (1e-4, 2), (1e-6, 3)])
@@ -118,11 +117,9 @@ def test_projected_ik_truncates_like_reference(rcond, expected_rank):
     # J_ξ Z gets the singular values [1, 1e-3, 1e-5]: the cut-off decides the rank.
     task = _with_singular_values(rng, 3, r, np.array([1.0, 1e-3, 1e-5])) @ z.T
     err, vel = rng.normal(size=3), rng.normal(size=3)
-    dq, qdot, rank, sigma_min = nb.projected_ik_nb(task, np.ascontiguousarray(z), err, vel,
-                                                   rcond)
+    dq, qdot, rank = nb.projected_ik_nb(task, np.ascontiguousarray(z), err, vel, rcond)
     ref = projected_ik(task, z, err, vel, rcond=rcond)
     assert rank == ref.rank == expected_rank
-    assert sigma_min == pytest.approx(ref.sigma_min, rel=1e-9)
     # Dropped directions would amplify e by 1/σ; the kept ones are ≤ 1e5 × |e| here.
     np.testing.assert_allclose(dq, ref.dq, atol=1e-9 * max(1.0, np.abs(ref.dq).max()))
     np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9 * max(1.0, np.abs(ref.qdot).max()))
@@ -135,7 +132,7 @@ def test_projected_ik_drops_duplicated_and_conflicting_rows():
     task[7] = task[2]  # the same output twice with conflicting targets
     err, vel = rng.normal(size=11), rng.normal(size=11)
     z = nb.nullspace_basis_nb(jh)
-    dq, qdot, rank, _ = nb.projected_ik_nb(task, z, err, vel, 1e-4)
+    dq, qdot, rank = nb.projected_ik_nb(task, z, err, vel, 1e-4)
     ref = projected_ik(task, z, err, vel, rcond=1e-4)
     assert rank == ref.rank == 10
     np.testing.assert_allclose(dq, ref.dq, atol=1e-9)
@@ -152,8 +149,8 @@ def test_projected_ik_without_any_task_motion_is_zero():
     z = nb.nullspace_basis_nb(np.eye(3, 6))
     task = np.zeros((2, 6))
     task[:, :3] = 1.0  # acts only on frozen dofs
-    dq, qdot, rank, sigma_min = nb.projected_ik_nb(task, z, np.ones(2), np.ones(2), 1e-4)
-    assert rank == 0 and sigma_min == 0.0
+    dq, qdot, rank = nb.projected_ik_nb(task, z, np.ones(2), np.ones(2), 1e-4)
+    assert rank == 0
     assert not dq.any() and not qdot.any()
 
 
@@ -250,47 +247,68 @@ def test_nullspace_reduce_spans_null_of_stacked_rows(m, p, n):
 
 
 def test_nullspace_reduce_rejects_mismatched_rows():
-    with pytest.raises(ValueError, match="disagree"):
+    with pytest.raises(ValueError, match="fewer columns"):
         nb.nullspace_reduce_nb(nb.nullspace_basis_nb(np.eye(2, 6)), np.ones((1, 5)))
 
 
-def _tick_inputs(rng: np.random.Generator, m_ik: int, k: int, ff_rows: int) -> dict:
-    n, nu = 32, 10
+def _tick_inputs(rng: np.random.Generator, n_closure: int, n_contact: int, k: int,
+                 ff_rows: int) -> dict:
+    """A tick's inputs: closure rows with two locked dofs, contact rows, and 6 trailing columns
+    outside the robot (the boxes' dofs: zero in every row, not part of the solve)."""
+    n, extra, nu = 32, 6, 10
     passive = np.zeros(nu, dtype=np.bool_)
     passive[4] = True
+    closure = rng.normal(size=(n_closure, n + extra))
+    closure[:, n:] = 0.0
+    for row, dof in ((0, 3), (1, 17)):  # locked joints: unit rows
+        closure[row] = 0.0
+        closure[row, dof] = 1.0
+    contact = rng.normal(size=(n_contact, n + extra))
+    contact[:, n:] = 0.0
+    ff = rng.normal(size=(ff_rows, n + extra))
+    ff[:, n:] = 0.0
+    task = rng.normal(size=(k, n + extra))
+    task[:, n:] = 0.0
     return {
-        "jh": rng.normal(size=(m_ik, n)), "task": rng.normal(size=(k, n)),
-        "err": rng.normal(size=k), "vel": rng.normal(size=k),
-        "ff_rows": rng.normal(size=(ff_rows, n)), "dofs": _motor_dofs(rng, n, nu),
-        "bias": rng.normal(size=n), "passive": passive,
+        "jh": np.vstack((closure, contact)), "n_closure": n_closure, "task": task,
+        "err": rng.normal(size=k), "vel": rng.normal(size=k), "ff_rows": ff,
+        "dofs": _motor_dofs(rng, n, nu), "bias": rng.normal(size=n + extra),
+        "passive": passive, "n": n,
     }
 
 
-@pytest.mark.parametrize(("m_ik", "k", "ff_rows", "extends"),
-                         [(19, 11, 1, True), (24, 6, 20, False)])
-def test_wbc_solve_matches_parts_and_reference(m_ik, k, ff_rows, extends):
-    x = _tick_inputs(np.random.default_rng(8), m_ik, k, ff_rows)
-    copies = {key: value.copy() for key, value in x.items()}
-    dq, qdot, rank, sigma_min, tau = nb.wbc_solve_nb(
-        x["jh"], x["task"], x["err"], x["vel"], 1e-4, x["ff_rows"], extends, x["dofs"],
-        x["bias"], x["passive"], 1e-6)
+def test_locked_nullspace_basis_spans_the_null_space_of_the_whole_matrix():
+    x = _tick_inputs(np.random.default_rng(9), 14, 0, 1, 1)
+    jh, n = x["jh"], x["n"]
+    z = nb.locked_nullspace_basis_nb(jh, n)
+    full = nullspace_basis(jh[:, :n])
+    assert z.shape == full.shape
+    np.testing.assert_allclose(jh[:, :n] @ z, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z, np.eye(z.shape[1]), atol=1e-12)
+    np.testing.assert_allclose(z @ z.T, full @ full.T, atol=1e-12)  # the same projector
+    assert np.all(z[[3, 17]] == 0.0)  # the locked dofs never move
+
+
+@pytest.mark.parametrize(("n_contact", "k", "ff_rows", "extends"),
+                         [(5, 11, 1, True), (10, 6, 6, False)])
+def test_wbc_solve_matches_parts_and_reference(n_contact, k, ff_rows, extends):
+    x = _tick_inputs(np.random.default_rng(8), 14, n_contact, k, ff_rows)
+    copies = {key: np.copy(value) for key, value in x.items()}
+    n = x["n"]
+    dq, qdot, rank, tau = nb.wbc_solve_nb(
+        x["jh"], x["n_closure"], x["task"], x["err"], x["vel"], 1e-4, x["ff_rows"], extends,
+        x["dofs"], x["bias"], x["passive"], 1e-6, n)
     for key, value in x.items():  # inputs untouched
         np.testing.assert_array_equal(value, copies[key])
-    # Against the separate kernels: the same operations, so equal to rounding.
-    z = nb.nullspace_basis_nb(x["jh"])
-    parts = nb.projected_ik_nb(x["task"], z, x["err"], x["vel"], 1e-4)
-    z_ff = (nb.nullspace_reduce_nb(z, x["ff_rows"]) if extends
-            else nb.nullspace_basis_nb(x["ff_rows"]))
-    tau_parts = nb.gravity_feedforward_nb(z_ff, x["dofs"], x["bias"], x["passive"], 1e-6)
-    np.testing.assert_allclose(dq, parts[0], atol=1e-13)
-    np.testing.assert_allclose(qdot, parts[1], atol=1e-13)
-    assert (rank, sigma_min) == pytest.approx(parts[2:], rel=1e-13)
-    np.testing.assert_allclose(tau, tau_parts, atol=1e-13)
-    # Against the numpy controller path (feed-forward constraints stacked and re-factorised).
-    ref = projected_ik(x["task"], nullspace_basis(x["jh"]), x["err"], x["vel"], rcond=1e-4)
-    ff_jh = np.vstack((x["jh"], x["ff_rows"])) if extends else x["ff_rows"]
-    tau_ref = gravity_feedforward(nullspace_basis(ff_jh), x["dofs"], x["bias"], x["passive"],
-                                  rcond=1e-6)
+    assert dq.shape == qdot.shape == (n,)
+    # Against the numpy controller path: the whole stacks factorised at once over the robot's
+    # dofs (the feed-forward set is the IK set plus ff_rows, or the closure plus ff_rows).
+    jh = x["jh"][:, :n]
+    ref = projected_ik(x["task"][:, :n], nullspace_basis(jh), x["err"], x["vel"], rcond=1e-4)
+    base = jh if extends else jh[:x["n_closure"]]
+    ff_jh = np.vstack((base, x["ff_rows"][:, :n]))
+    tau_ref = gravity_feedforward(nullspace_basis(ff_jh), x["dofs"], x["bias"][:n],
+                                  x["passive"], rcond=1e-6)
     np.testing.assert_allclose(dq, ref.dq, atol=1e-9)
     np.testing.assert_allclose(qdot, ref.qdot, atol=1e-9)
     assert rank == ref.rank

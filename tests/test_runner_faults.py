@@ -106,10 +106,10 @@ def test_nan_ik_is_a_wbc_fault(monkeypatch, caplog):
     now = [0.0]
 
     def bad_solve(*args):
-        dq, qdot, rank, info, tau_ff = solve(*args)
+        dq, qdot, rank, tau_ff = solve(*args)
         if now[0] >= FAULT_TIME:
             tau_ff = np.full_like(tau_ff, np.nan)
-        return dq, qdot, rank, info, tau_ff
+        return dq, qdot, rank, tau_ff
 
     bad_solve.now = now
     monkeypatch.setattr(whole_body_module, "wbc_solve_nb", bad_solve)

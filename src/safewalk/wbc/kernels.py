@@ -36,6 +36,10 @@ import numpy as np
 _FASTMATH = {"reassoc", "contract", "nsz"}
 # Hard cap on Jacobi sweeps; the controller's matrices converge in 5–8.
 _MAX_SWEEPS = 30
+# Smallest proven λ_min/λ_max of a Gram matrix that the Cholesky path of the IK accepts: its
+# solution's relative error grows like cond(G)·ε, so above cond 1e7 (σ ratio ≈ 3e3) it would
+# leave the 1e-9 agreement with the SVD path; such a Jacobian takes the SVD path.
+_CHOLESKY_MIN_RATIO = 1e-7
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -276,22 +280,172 @@ def nullspace_reduce_nb(basis: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
     Every vector of null([J_h; A]) is Z y with A Z y = 0, so Z' = Z W with W an orthonormal
     basis of null(A Z) (Householder, as :func:`nullspace_basis_nb`) spans it, and
-    Z'ᵀ Z' = Wᵀ Zᵀ Z W = I. This reuses the IK basis for the single-support feed-forward
-    (IK rows plus the stance-foot roll row) instead of a second QR of the full stack.
+    Z'ᵀ Z' = Wᵀ Zᵀ Z W = I. This adds the stance-foot contact rows to the closure basis, and
+    the roll row to the IK basis for the single-support feed-forward, without a QR of the
+    whole stack.
 
     Args:
         basis: Z, orthonormal basis of null(J_h), shape (n, r).
-        rows: Extra constraint rows A, shape (p, n), with A Z of full row rank p < r.
+        rows: Extra constraint rows A, shape (p, ≥ n): only the first n columns are read (the
+            rest belong to dofs outside the basis, e.g. the boxes' free joints), with A Z of
+            full row rank p < r.
 
     Returns:
         Z', shape (n, r − p), C-contiguous, orthonormal, spanning null([J_h; A]).
 
     Raises:
-        ValueError: If the shapes disagree or p ≥ r.
+        ValueError: If rows has fewer than n columns or p ≥ r.
     """
-    if rows.shape[1] != basis.shape[0]:
-        raise ValueError("nullspace_reduce_nb: rows and basis disagree on n")
-    return _matmul(basis, nullspace_basis_nb(_matmul(rows, basis)))
+    n = basis.shape[0]
+    if rows.shape[1] < n:
+        raise ValueError("nullspace_reduce_nb: rows have fewer columns than the basis has rows")
+    return _matmul(basis, nullspace_basis_nb(_matmul(rows[:, :n], basis)))
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def locked_nullspace_basis_nb(jh: np.ndarray, n: int) -> np.ndarray:
+    """Orthonormal basis Z of null(J_h[:, :n]), locked joints taken out before the QR.
+
+    A row with a single nonzero entry locks its dof (a joint the controller holds rigid, e.g.
+    a spring): every null vector has a zero there. Such rows and their columns are removed, the
+    other rows are factorised over the other columns (:func:`nullspace_basis_nb`), and the basis
+    is put back with zeros at the locked dofs: a QR of (m − l) × (n − l) instead of m × n. Z
+    spans the same space as the QR of the whole matrix; only the basis differs (the IK and the
+    feed-forward do not depend on it).
+
+    Args:
+        jh: Constraint rows J_h, shape (m, ≥ n), full row rank; only the first n columns are
+            read.
+        n: Number of leading columns (dofs) to span.
+
+    Returns:
+        Z, shape (n, n − m), C-contiguous, with J_h[:, :n] Z = 0 and Zᵀ Z = I to rounding.
+
+    Raises:
+        ValueError: If n exceeds the columns of jh, or the rows are not fewer than the dofs.
+    """
+    m = jh.shape[0]
+    if n > jh.shape[1]:
+        raise ValueError("locked_nullspace_basis_nb: n exceeds the columns of J_h")
+    locked = np.zeros(n, dtype=np.bool_)
+    lock_row = np.zeros(m, dtype=np.bool_)
+    for i in range(m):
+        count = 0
+        last = -1
+        for j in range(n):
+            if jh[i, j] != 0.0:
+                count += 1
+                last = j
+        if count == 1:
+            locked[last] = True
+            lock_row[i] = True
+    free = np.empty(n, dtype=np.int64)
+    n_free = 0
+    for j in range(n):
+        if not locked[j]:
+            free[n_free] = j
+            n_free += 1
+    kept = np.empty(m, dtype=np.int64)
+    n_kept = 0
+    for i in range(m):
+        if not lock_row[i]:
+            kept[n_kept] = i
+            n_kept += 1
+    if n_kept >= n_free:
+        raise ValueError("locked_nullspace_basis_nb: J_h needs fewer rows than free dofs")
+    sub = np.empty((n_kept, n_free))
+    for a in range(n_kept):
+        for b in range(n_free):
+            sub[a, b] = jh[kept[a], free[b]]
+    sub_basis = nullspace_basis_nb(sub)
+    basis = np.zeros((n, sub_basis.shape[1]))
+    for b in range(n_free):
+        for c in range(sub_basis.shape[1]):
+            basis[free[b], c] = sub_basis[b, c]
+    return basis
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _full_row_rank_solve(
+    a: np.ndarray, e: np.ndarray, v: np.ndarray, rcond: float
+) -> np.ndarray | None:
+    """Aᵀ (A Aᵀ)⁻¹ [e, v] when A (k, r) has full row rank with every σ_i > rcond·σ_max.
+
+    With G = A Aᵀ = L Lᵀ (Cholesky), σ_max² = λ_max(G) ≤ trace G and σ_min² = λ_min(G) ≥
+    1 / trace G⁻¹ = 1 / ‖L⁻¹‖_F². If the bound ratio (1 / trace G⁻¹) / trace G exceeds rcond²,
+    the truncated pseudo-inverse keeps every singular value and equals Aᵀ G⁻¹ exactly; the
+    test is conservative (by at most a factor k²), so a doubtful case takes the SVD path, and
+    so does a full-rank but ill-conditioned one (`_CHOLESKY_MIN_RATIO`).
+
+    Returns:
+        y (r, 2), or None when full rank is not proven.
+    """
+    k, r = a.shape
+    if k > r:
+        return None
+    g = np.zeros((k, k))
+    for i in range(k):
+        for j in range(i + 1):
+            acc = 0.0
+            for c in range(r):
+                acc += a[i, c] * a[j, c]
+            g[i, j] = acc
+    trace = 0.0
+    for i in range(k):
+        trace += g[i, i]
+    if not trace > 0.0:
+        return None
+    # Cholesky, lower triangle in place.
+    for j in range(k):
+        d = g[j, j]
+        for c in range(j):
+            d -= g[j, c] * g[j, c]
+        if not d > 0.0:
+            return None
+        d = np.sqrt(d)
+        g[j, j] = d
+        for i in range(j + 1, k):
+            acc = g[i, j]
+            for c in range(j):
+                acc -= g[i, c] * g[j, c]
+            g[i, j] = acc / d
+    # trace G⁻¹ = ‖L⁻¹‖_F²: invert L column by column (forward substitution on e_j).
+    inv_trace = 0.0
+    col = np.empty(k)
+    for j in range(k):
+        for i in range(k):
+            if i < j:
+                col[i] = 0.0
+                continue
+            acc = 1.0 if i == j else 0.0
+            for c in range(j, i):
+                acc -= g[i, c] * col[c]
+            col[i] = acc / g[i, i]
+            inv_trace += col[i] * col[i]
+    if not (1.0 / inv_trace) > max(rcond * rcond, _CHOLESKY_MIN_RATIO) * trace:
+        return None
+    # w = G⁻¹ [e, v] by two triangular solves, then y = Aᵀ w.
+    w = np.empty((k, 2))
+    for t in range(2):
+        rhs = e if t == 0 else v
+        for i in range(k):
+            acc = rhs[i]
+            for c in range(i):
+                acc -= g[i, c] * w[c, t]
+            w[i, t] = acc / g[i, i]
+        for i in range(k - 1, -1, -1):
+            acc = w[i, t]
+            for c in range(i + 1, k):
+                acc -= g[c, i] * w[c, t]
+            w[i, t] = acc / g[i, i]
+    y = np.zeros((r, 2))
+    for i in range(k):
+        w0 = w[i, 0]
+        w1 = w[i, 1]
+        for c in range(r):
+            y[c, 0] += a[i, c] * w0
+            y[c, 1] += a[i, c] * w1
+    return y
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -301,12 +455,15 @@ def projected_ik_nb(
     scaled_error: np.ndarray,
     task_velocity: np.ndarray,
     rcond: float,
-) -> tuple[np.ndarray, np.ndarray, int, float]:
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Projection IK Δq = Z (J_ξ Z)⁺ e, q̇ᵈ = Z (J_ξ Z)⁺ ξ̇ᵈ (compiled ``projected_ik``).
 
-    (J_ξ Z)⁺ comes from a compact SVD U Σ Vᵀ of the (k, r) reduced Jacobian truncated at
-    σ_i > rcond·σ_max. It is applied as Z V Σ⁻¹ (Uᵀ [e, ξ̇ᵈ]) without forming the pseudo-inverse.
-    The result does not depend on which orthonormal basis Z of the null space is passed.
+    When the (k, r) reduced Jacobian A = J_ξ Z provably has full row rank at the cut-off (every
+    singular value kept), A⁺ = Aᵀ (A Aᵀ)⁻¹ is applied through a Cholesky factor of the k × k
+    Gram matrix (:func:`_full_row_rank_solve`, the usual case, a fraction of an SVD's cost).
+    Otherwise A⁺ comes from a compact SVD U Σ Vᵀ truncated at σ_i > rcond·σ_max, applied as
+    Z V Σ⁻¹ (Uᵀ [e, ξ̇ᵈ]) without forming the pseudo-inverse. The result does not depend on
+    which orthonormal basis Z of the null space is passed.
 
     Args:
         task_jac: J_ξ, shape (k, n).
@@ -316,10 +473,9 @@ def projected_ik_nb(
         rcond: Relative singular-value cut-off (the reference's default is 1e-4).
 
     Returns:
-        (dq (n,) [rad or m], qdot (n,) [rad/s or m/s], rank, sigma_min): rank is the number of
-        singular values kept and sigma_min the smallest of them [task units per rad]. Where
-        the reference raises on an all-zero J_ξ Z, this returns rank 0, sigma_min 0 and zero
-        motion.
+        (dq (n,) [rad or m], qdot (n,) [rad/s or m/s], rank): rank is the number of singular
+        values kept. Where the reference raises on an all-zero J_ξ Z, this returns rank 0 and
+        zero motion.
 
     Raises:
         ValueError: If the shapes disagree.
@@ -327,7 +483,12 @@ def projected_ik_nb(
     k, n = task_jac.shape
     if basis.shape[0] != n or scaled_error.shape[0] != k or task_velocity.shape[0] != k:
         raise ValueError("projected_ik_nb: shapes of J_xi, Z, error and velocity disagree")
-    u, s, vt = _svd_compact(_matmul(task_jac, basis))
+    reduced = _matmul(task_jac, basis)
+    fast = _full_row_rank_solve(reduced, scaled_error, task_velocity, rcond)
+    if fast is not None:
+        both = _matmul(basis, fast)
+        return both[:, 0].copy(), both[:, 1].copy(), k
+    u, s, vt = _svd_compact(reduced)
     rank = _rank(s, rcond)
     r = basis.shape[1]
     # y = V_rank Σ⁻¹ U_rankᵀ [e, ξ̇ᵈ], one (r, 2) pass for both right-hand sides.
@@ -344,8 +505,7 @@ def projected_ik_nb(
             y[j, 0] += vt[t, j] * c_err
             y[j, 1] += vt[t, j] * c_vel
     both = _matmul(basis, y)
-    sigma_min = s[rank - 1] if rank > 0 else 0.0
-    return both[:, 0].copy(), both[:, 1].copy(), rank, sigma_min
+    return both[:, 0].copy(), both[:, 1].copy(), rank
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -411,6 +571,7 @@ def gravity_feedforward_nb(
 @numba.njit(cache=True, fastmath=_FASTMATH)
 def wbc_solve_nb(
     ik_constraints: np.ndarray,
+    n_closure: int,
     task_jac: np.ndarray,
     scaled_error: np.ndarray,
     task_velocity: np.ndarray,
@@ -421,47 +582,56 @@ def wbc_solve_nb(
     bias: np.ndarray,
     passive_mask: np.ndarray,
     ff_rcond: float,
-) -> tuple[np.ndarray, np.ndarray, int, float, np.ndarray]:
-    """One planner tick's algebra in one call: IK basis, projected IK, feed-forward basis and τ.
+    n_dofs: int,
+) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+    """One control tick's algebra in one call: IK basis, projected IK, feed-forward basis and τ.
 
-    Single support: the feed-forward set is the IK set plus the stance-foot roll row, so
-    ``ff_extends_ik=True`` and ``ff_rows`` holds only the extra rows; the feed-forward basis is
-    then :func:`nullspace_reduce_nb` of the IK basis (no second QR). Double support: the
-    feed-forward set (force rows only) is not a superset of the IK set, so
-    ``ff_extends_ik=False`` and ``ff_rows`` is the whole feed-forward Jacobian, factorised on
-    its own.
+    The first ``n_closure`` constraint rows are the robot's closure (loops, locked joints):
+    their basis is factorised with the locked joints taken out
+    (:func:`locked_nullspace_basis_nb`) and the contact rows that follow are added to it
+    (:func:`nullspace_reduce_nb`). Single support: the feed-forward set is the IK set plus
+    ``ff_rows`` (``ff_extends_ik=True``), a reduction of the IK basis. Double support: it is the
+    closure plus ``ff_rows`` (the feet's force rows, not their moments; ``ff_extends_ik=False``),
+    a reduction of the closure basis. Only the first ``n_dofs`` columns (the robot's dofs) take
+    part: the scene's other dofs (the boxes) have no rows and no motion.
 
     Args:
-        ik_constraints: IK constraint Jacobian J_h, shape (m, n), full row rank.
-        task_jac: J_ξ, shape (k, n).
+        ik_constraints: IK constraint rows J_h, closure first then contact, shape (m, ≥ n_dofs),
+            full row rank.
+        n_closure: Number of closure rows at the top of ``ik_constraints``.
+        task_jac: J_ξ, shape (k, ≥ n_dofs).
         scaled_error: k ΔT (ξᵈ − ξ), shape (k,).
         task_velocity: ξ̇ᵈ, shape (k,).
         ik_rcond: Relative singular-value cut-off of the IK.
-        ff_rows: Extra feed-forward rows (p, n) if ``ff_extends_ik``, else the full
-            feed-forward constraint Jacobian (m_ff, n).
-        ff_extends_ik: Whether the feed-forward constraints are the IK ones plus ``ff_rows``.
-        motor_dofs: Dof index of each motor, int64, shape (nu,).
-        bias: ``qfrc_bias``, shape (n,).
+        ff_rows: Feed-forward rows added to the IK set or to the closure, shape (p, ≥ n_dofs).
+        ff_extends_ik: Whether ``ff_rows`` extend the IK set (else the closure).
+        motor_dofs: Dof index of each motor, int64, shape (nu,), each < n_dofs.
+        bias: ``qfrc_bias``, shape (≥ n_dofs,).
         passive_mask: Motors forced to zero torque, bool, shape (nu,).
         ff_rcond: Relative singular-value cut-off of the feed-forward least squares.
+        n_dofs: The robot's dofs, the leading columns.
 
     Returns:
-        (dq, qdot, rank, sigma_min, tau): the :func:`projected_ik_nb` outputs followed by the
-        :func:`gravity_feedforward_nb` torques.
+        (dq, qdot, rank, tau): the :func:`projected_ik_nb` outputs over the robot's dofs, shape
+        (n_dofs,), followed by the :func:`gravity_feedforward_nb` torques.
 
     Raises:
         ValueError: If the shapes disagree.
     """
-    ik_basis = nullspace_basis_nb(ik_constraints)
-    dq, qdot, rank, sigma_min = projected_ik_nb(
-        task_jac, ik_basis, scaled_error, task_velocity, ik_rcond
+    closure_basis = locked_nullspace_basis_nb(ik_constraints[:n_closure], n_dofs)
+    if ik_constraints.shape[0] > n_closure:
+        ik_basis = nullspace_reduce_nb(closure_basis, ik_constraints[n_closure:])
+    else:
+        ik_basis = closure_basis
+    dq, qdot, rank = projected_ik_nb(
+        task_jac[:, :n_dofs], ik_basis, scaled_error, task_velocity, ik_rcond
     )
     if ff_extends_ik:
         ff_basis = nullspace_reduce_nb(ik_basis, ff_rows)
     else:
-        ff_basis = nullspace_basis_nb(ff_rows)
-    tau = gravity_feedforward_nb(ff_basis, motor_dofs, bias, passive_mask, ff_rcond)
-    return dq, qdot, rank, sigma_min, tau
+        ff_basis = nullspace_reduce_nb(closure_basis, ff_rows)
+    tau = gravity_feedforward_nb(ff_basis, motor_dofs, bias[:n_dofs], passive_mask, ff_rcond)
+    return dq, qdot, rank, tau
 
 
 @numba.njit(cache=True)

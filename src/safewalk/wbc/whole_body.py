@@ -135,10 +135,10 @@ class WholeBodyController:
         velocity = np.concatenate((com_velocity, np.zeros(3)))
         constraints = np.vstack((robot.holonomic_rows, robot.frozen_rows,
                                  robot.contact_rows(LEFT), robot.contact_rows(RIGHT)))
-        # Feed-forward in double support: 3 force rows per foot (no ground moments).
-        ff_constraints = np.vstack((robot.holonomic_rows, robot.frozen_rows,
-                                    robot.foot_jac_pos[LEFT], robot.foot_jac_pos[RIGHT]))
-        return self._solve(task_jac, error, velocity, constraints, ff_constraints, False,
+        # Feed-forward in double support: the closure and 3 force rows per foot (no ground
+        # moments).
+        ff_rows = np.vstack((robot.foot_jac_pos[LEFT], robot.foot_jac_pos[RIGHT]))
+        return self._solve(task_jac, error, velocity, constraints, ff_rows, False,
                            robot.passive_motors(None), FF_RCOND_DOUBLE, ("double", "double"),
                            0.0)
 
@@ -179,11 +179,15 @@ class WholeBodyController:
                ff_rows: NDArray[np.float64], ff_extends_ik: bool,
                passive: NDArray[np.bool_], ff_rcond: float, roles: tuple[str, str],
                swing_error: float) -> JointTargets:
-        """Projection IK and gravity feed-forward in one compiled call (``wbc.kernels``)."""
+        """Projection IK and gravity feed-forward in one compiled call (``wbc.kernels``).
+
+        The closure rows (loops and locked springs) come first in ``constraints``, the contact
+        rows after them; only the robot's dofs take part.
+        """
         robot = self.robot
-        dq, qdot, rank, _, tau_ff = wbc_solve_nb(
-            constraints, task_jac, error, velocity, IK_RCOND, ff_rows, ff_extends_ik,
-            robot.motor_dofs, robot.bias, passive, ff_rcond)
+        dq, qdot, rank, tau_ff = wbc_solve_nb(
+            constraints, self._n_closure, task_jac, error, velocity, IK_RCOND, ff_rows,
+            ff_extends_ik, robot.motor_dofs, robot.bias, passive, ff_rcond, robot.robot_nv)
         motors = robot.motor_dofs
         kp, kd = self._gains[roles]
         return JointTargets(robot.motor_q + dq[motors], qdot[motors], tau_ff, kp, kd, rank,
