@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from safewalk.geometry import (
     HeadingFrame,
-    quat_error,
     quat_mul,
     quat_yaw,
     wrap_angle,
@@ -64,18 +63,3 @@ def test_quat_mul_is_mujocos_product(a, b):
     expected = np.zeros(4)
     mujoco.mju_mulQuat(expected, a, b)
     np.testing.assert_allclose(quat_mul(a, b), expected, atol=1e-15)
-
-
-@given(quats, quats)
-def test_quat_error_is_mujocos_log_map_in_the_world_frame(q_des, q):
-    local = np.zeros(3)
-    mujoco.mju_subQuat(local, q_des, q)
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, q)
-    np.testing.assert_allclose(quat_error(q_des, q), mat.reshape(3, 3) @ local, atol=1e-12)
-
-
-def test_quat_error_recovers_a_yaw_rotation():
-    np.testing.assert_allclose(quat_error(yaw_quat(0.3), yaw_quat(0.1)), [0.0, 0.0, 0.2],
-                               atol=1e-12)
-    np.testing.assert_array_equal(quat_error(yaw_quat(0.1), yaw_quat(0.1)), np.zeros(3))

@@ -5,9 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from safewalk.geometry import quat_error, yaw_quat
 from safewalk.robots import ROBOTS
 from safewalk.robots.cassie import CassieBiped
+from safewalk.wbc.tasks import quat_error_nb
 from safewalk.world.scene import build_scene
 from wbc_reference import nullspace_basis, projected_ik
 
@@ -109,7 +109,9 @@ def test_ik_reaches_swing_target_and_keeps_loops_closed():
     for _ in range(30):
         kin.update(data)
         task = np.vstack((kin.pelvis_jac_pos, kin.pelvis_jac_rot, kin.foot_jac_pos[swing]))
-        err = np.concatenate((np.zeros(3), quat_error(pelvis_q, data.qpos[3:7]),
+        rotation = np.empty(3)
+        quat_error_nb(pelvis_q, data.qpos[3:7], rotation)
+        err = np.concatenate((np.zeros(3), rotation,
                               target - kin.foot_pos[swing]))
         constraints = np.vstack((kin.holonomic_rows, kin.frozen_rows,
                                  kin.contact_rows(stance)))
@@ -124,11 +126,6 @@ def test_ik_reaches_swing_target_and_keeps_loops_closed():
     assert np.abs(_loop_residual(model, data, kin)).max() < loops0 + 1e-3
     springs = data.qpos[np.concatenate([leg.spring_qpos for leg in kin.index.legs])]
     np.testing.assert_allclose(springs, 0.0, atol=1e-3)
-
-
-def test_quat_error_recovers_rotation():
-    err = quat_error(yaw_quat(0.3), yaw_quat(0.1))
-    np.testing.assert_allclose(err, [0.0, 0.0, 0.2], atol=1e-12)
 
 
 def test_rigid_leg_map_is_close_to_knee_plus_tarsus_constant(setup):

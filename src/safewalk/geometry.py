@@ -38,34 +38,6 @@ def quat_mul(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
                      a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0))
 
 
-def quat_error(q_des: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
-    """World-frame rotation vector e with R(q_des) = exp([e]×) R(q) [rad].
-
-    With d = q⁻¹ ⊗ q_des (the error in the frame of q) = (cos(θ/2), sin(θ/2) n), the local
-    rotation vector is θ n, θ = 2 atan2(‖d_xyz‖, d_w) wrapped to (−π, π]; rotated into the
-    world by R(q). Matches MuJoCo's ``mju_subQuat`` followed by the rotation to within
-    round-off (``tests/test_geometry.py``).
-    """
-    w, x, y, z = (float(v) for v in q)
-    d0, d1, d2, d3 = quat_mul((w, -x, -y, -z), q_des)
-    norm = math.sqrt(d1 * d1 + d2 * d2 + d3 * d3)
-    if norm < 1e-15:
-        return np.zeros(3)
-    angle = 2.0 * math.atan2(norm, d0)
-    if angle > math.pi:
-        angle -= 2.0 * math.pi
-    scale = angle / norm
-    local = (d1 * scale, d2 * scale, d3 * scale)
-    # R(q) local, with R the rotation matrix of the unit quaternion q.
-    return np.array((
-        (1 - 2 * (y * y + z * z)) * local[0] + 2 * (x * y - w * z) * local[1]
-        + 2 * (x * z + w * y) * local[2],
-        2 * (x * y + w * z) * local[0] + (1 - 2 * (x * x + z * z)) * local[1]
-        + 2 * (y * z - w * x) * local[2],
-        2 * (x * z - w * y) * local[0] + 2 * (y * z + w * x) * local[1]
-        + (1 - 2 * (x * x + y * y)) * local[2]))
-
-
 def quat_yaw(q: ArrayLike) -> float:
     """Yaw angle [rad] of a quaternion (heading of the body x axis in the world xy plane).
 

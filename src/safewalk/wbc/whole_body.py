@@ -36,8 +36,9 @@ from numpy.typing import NDArray
 from safewalk.biped import LEFT, RIGHT, Biped
 from safewalk.config import GainsConfig, TaskConfig
 from safewalk.gait.scheduler import SwingReference
-from safewalk.geometry import HeadingFrame, quat_error, quat_mul, yaw_quat
+from safewalk.geometry import HeadingFrame, quat_mul, yaw_quat
 from safewalk.wbc.kernels import wbc_solve_nb
+from safewalk.wbc.tasks import pelvis_rows_nb, single_support_rows_nb
 
 IK_RCOND = 1e-4
 """Relative singular-value cut-off of the IK's rank check."""
@@ -110,29 +111,26 @@ class WholeBodyController:
         self._task = np.zeros((self._n_task, nv))
         self._error = np.zeros(self._n_task)
         self._velocity = np.zeros(self._n_task)
+        # Double-support rows: COM position (0–2), pelvis orientation (3–5).
+        self._double_task = np.zeros((6, nv))
+        self._double_error = np.zeros(6)
+        self._double_velocity = np.zeros(6)
         self._n_holonomic = robot.holonomic_rows.shape[0]
         self._n_closure = self._n_holonomic + robot.frozen_rows.shape[0]
         n_contact = robot.contact_rows(LEFT).shape[0]
         self._constraints = np.zeros((self._n_closure + n_contact, nv))
 
-    def _pelvis_rows(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Pelvis orientation rows and their damped error e + T_d (0 − ω) (world frame)."""
-        robot = self.robot
-        err = quat_error(self._pelvis_quat, robot.pelvis_quat)
-        omega = robot.pelvis_jac_rot @ robot.qvel
-        return robot.pelvis_jac_rot, err - self.task.pelvis_damping_time * omega
-
     def double_support(self, com: NDArray[np.float64],
                        com_velocity: NDArray[np.float64]) -> JointTargets:
         """Both feet on the floor: track a COM position and velocity reference (world) [m, m/s]."""
         robot = self.robot
-        pelvis_jac, pelvis_err = self._pelvis_rows()
-        task_jac = np.vstack((robot.com_jac, pelvis_jac))
-        com_err = com - robot.com
-        com_err[2] += self.task.com_height_damping_time * (com_velocity[2]
-                                                           - robot.com_velocity[2])
-        error = np.concatenate((com_err, pelvis_err))
-        velocity = np.concatenate((com_velocity, np.zeros(3)))
+        task_jac, error, velocity = self._double_task, self._double_error, self._double_velocity
+        task_jac[0:3] = robot.com_jac
+        error[0:3] = com - robot.com
+        error[2] += self.task.com_height_damping_time * (com_velocity[2] - robot.com_velocity[2])
+        velocity[0:3] = com_velocity
+        pelvis_rows_nb(self._pelvis_quat, robot.pelvis_quat, robot.pelvis_jac_rot, robot.qvel,
+                       self.task.pelvis_damping_time, task_jac, error, 3)
         constraints = np.vstack((robot.holonomic_rows, robot.frozen_rows,
                                  robot.contact_rows(LEFT), robot.contact_rows(RIGHT)))
         # Feed-forward in double support: the closure and 3 force rows per foot (no ground
@@ -147,24 +145,14 @@ class WholeBodyController:
         robot = self.robot
         leg = swing.swing
         task_jac, error, velocity = self._task, self._error, self._velocity
-        pelvis_jac, error[3:6] = self._pelvis_rows()
-        error[0:2] = 0.0
-        error[2] = (self.ground_height + self.com_height - robot.com[2]
-                    - self.task.com_height_damping_time * robot.com_velocity[2])
-        error[6:9] = swing.position - robot.swing_point[leg]
-        swing_error = float(np.linalg.norm(error[6:9]))
-        foot_axes = robot.foot_orientation_rows(leg)
-        error[9:] = foot_axes @ quat_error(self._foot_quat[leg],
-                                                        robot.swing_quat[leg])
-        velocity[0:2] = robot.pelvis_jac_pos[:2] @ robot.qvel
-        velocity[2:6] = 0.0
-        velocity[6:9] = swing.velocity
-        velocity[9:] = 0.0
-        task_jac[0:2] = robot.pelvis_jac_pos[:2]
-        task_jac[2] = robot.com_jac[2]
-        task_jac[3:6] = pelvis_jac
-        task_jac[6:9] = robot.foot_jac_pos[leg]
-        np.dot(foot_axes, robot.foot_jac_rot[leg], out=task_jac[9:])
+        task = self.task
+        swing_error = single_support_rows_nb(
+            self._pelvis_quat, robot.pelvis_quat, robot.pelvis_jac_pos, robot.pelvis_jac_rot,
+            robot.qvel, robot.com_jac, robot.com[2], robot.com_velocity[2],
+            self.ground_height + self.com_height, task.com_height_damping_time,
+            task.pelvis_damping_time, swing.position, swing.velocity, robot.swing_point[leg],
+            self._foot_quat[leg], robot.swing_quat[leg], robot.foot_orientation_rows(leg),
+            robot.foot_jac_pos[leg], robot.foot_jac_rot[leg], task_jac, error, velocity)
         constraints, closure = self._constraints, self._n_closure
         constraints[0:self._n_holonomic] = robot.holonomic_rows
         constraints[self._n_holonomic:closure] = robot.frozen_rows

@@ -21,8 +21,6 @@ is to the controller:
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 
@@ -36,6 +34,7 @@ from safewalk.robots.cassie.constants import (
     TOUCH_THRESHOLD_N,
 )
 from safewalk.robots.cassie.index import CassieIndex
+from safewalk.robots.cassie.kernels import measured_state_nb, rigid_feet_nb, rigid_qpos_nb
 from safewalk.robots.cassie.rigid import RigidLegMap
 
 _MOTORS_PER_LEG = 5
@@ -118,10 +117,11 @@ class CassieBiped:
         self._spring_qpos = np.concatenate([leg.spring_qpos for leg in legs])
         self._tarsus_qpos = np.array([leg.tarsus_qpos for leg in legs])
         self._knee_qpos = np.array([leg.knee_qpos for leg in legs])
-        # holonomic_rows layout per leg k: rows 5k..5k+2 achilles, 5k+3..5k+4 plantar (projected).
+        # holonomic_rows layout per leg k: rows 5k..5k+2 achilles, 5k+3..5k+4 plantar (projected
+        # on the two directions orthogonal to the foot-joint axis). Rows of efc_J: 3 per connect.
         self._achilles_dest = np.concatenate([5 * k + np.arange(3) for k in range(2)])
         self._achilles_src = np.concatenate([3 * leg.achilles_eq + np.arange(3) for leg in legs])
-        self._plantar_src = [3 * leg.plantar_eq + np.arange(3) for leg in legs]
+        self._plantar_src = np.array([3 * leg.plantar_eq for leg in legs])
         # Passive toe per stance leg; no passive motor in double support.
         self._passive = np.zeros((3, self.nu), bool)
         for leg in range(2):
@@ -140,53 +140,36 @@ class CassieBiped:
     def update(self, data: mujoco.MjData) -> None:
         """Recompute every state array from ``data`` (after ``mj_step1``).
 
-        Written with index arrays over both legs at once: this runs every control tick and
-        Python overhead per numpy call dominates the arithmetic.
+        MuJoCo's Jacobian calls, then the array work in two compiled kernels around the
+        kinematics of the spring-free copy (``robots.cassie.kernels``).
         """
         m, idx = self.model, self.index
         self._data = data
         self.time = float(data.time)
         self.qvel = data.qvel
         self.bias = data.qfrc_bias
-        self.motor_q = data.qpos[idx.motor_qpos]
         self.pelvis_xy = data.qpos[0:2]
         self.pelvis_quat = data.qpos[3:7]
         self._touch = data.sensordata[self._touch_adr]
         mujoco.mj_jacSubtreeCom(m, data, self.com_jac, idx.pelvis_body)
         self.com[:] = data.subtree_com[idx.pelvis_body]
-        self.com_velocity = self.com_jac @ data.qvel
         mujoco.mj_jacBody(m, data, self.pelvis_jac_pos, self.pelvis_jac_rot, idx.pelvis_body)
-        feet = self._foot_bodies
-        self.foot_pos[:] = data.xpos[feet] + data.xmat[feet].reshape(2, 3, 3) @ FOOT_CENTRE_LOCAL
-        self.pivot[:] = data.xanchor[self._foot_joints]
+        measured_state_nb(
+            data.xpos, data.xmat, data.xanchor, data.xaxis, data.geom_xmat, data.efc_J,
+            self.nv, self._foot_bodies, self._foot_joints, self._foot_geoms, FOOT_CENTRE_LOCAL,
+            self._achilles_src, self._achilles_dest, self._plantar_src, data.qpos, data.qvel,
+            self.com_jac, self.motor_qpos, self.foot_pos, self.pivot, self.foot_line,
+            self.holonomic_rows, self.com_velocity, self.motor_q)
         for k in range(2):
             mujoco.mj_jac(m, data, self.foot_jac_pos[k], self.foot_jac_rot[k],
-                          self.foot_pos[k], feet[k])
-        axes = data.geom_xmat[self._foot_geoms][:, 2::3]  # capsule axes (third column), (2, 3)
-        self.foot_line[:, :2] = axes[:, :2] / np.hypot(axes[:, 0], axes[:, 1])[:, None]
-        # Loop-closure rows straight from MuJoCo's constraint Jacobian (equality rows come first
-        # in efc_J, three per connect, in model order). Achilles loop: all three rows. Plantar
-        # four-bar: the row along the foot-joint axis is (nearly) redundant, so keep the two
-        # rows orthogonal to that axis.
-        efc = data.efc_J[:self._n_connect_rows * self.nv].reshape(self._n_connect_rows, self.nv)
-        self.holonomic_rows[self._achilles_dest] = efc[self._achilles_src]
-        foot_axes = data.xaxis[self._foot_joints]
-        for k in range(2):
-            self.holonomic_rows[5 * k + 3:5 * k + 5] = (_orthonormal_complement(foot_axes[k])
-                                                        @ efc[self._plantar_src[k]])
-        self._rigid_feet(data)
-
-    def _rigid_feet(self, data: mujoco.MjData) -> None:
-        """Foot poses with each leg's springs at zero (tarsus from the rigid knee map)."""
+                          self.foot_pos[k], self._foot_bodies[k])
+        # The swing feet with each leg's springs at zero (tarsus from the rigid knee map).
         rigid = self._rigid
-        rigid.qpos[:] = data.qpos
-        rigid.qpos[self._spring_qpos] = 0.0
-        rigid.qpos[self._tarsus_qpos] = self.rigid_map(data.qpos[self._knee_qpos])
-        mujoco.mj_kinematics(self.model, rigid)
-        feet = self._foot_bodies
-        self.swing_point[:] = (rigid.xpos[feet]
-                               + rigid.xmat[feet].reshape(2, 3, 3) @ FOOT_CENTRE_LOCAL)
-        self.swing_quat[:] = rigid.xquat[feet]
+        rigid_qpos_nb(data.qpos, self._spring_qpos, self._knee_qpos, self._tarsus_qpos,
+                      self.rigid_map.knee, self.rigid_map.tarsus, rigid.qpos)
+        mujoco.mj_kinematics(m, rigid)
+        rigid_feet_nb(rigid.xpos, rigid.xmat, rigid.xquat, self._foot_bodies, FOOT_CENTRE_LOCAL,
+                      self.swing_point, self.swing_quat)
 
     def touching(self, leg: int) -> bool:
         """Whether the foot's touch sensor (under its sole) reads more than the threshold."""
@@ -275,19 +258,3 @@ class CassieBiped:
             raise RuntimeError("CassieBiped.update must be called before reading the state")
         return self._data
 
-
-def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
-    """Two unit rows (2, 3) orthogonal to the unit vector ``axis`` and to each other.
-
-    e₁ = normalise(a × h) with h the world x (or y, if a is near x), e₂ = a × e₁; scalar
-    arithmetic, since this runs twice per control tick.
-    """
-    ax, ay, az = float(axis[0]), float(axis[1]), float(axis[2])
-    if abs(ax) < 0.9:  # h = x: a × x = (0, az, −ay)
-        e1 = (0.0, az, -ay)
-    else:  # h = y: a × y = (−az, 0, ax)
-        e1 = (-az, 0.0, ax)
-    norm = math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
-    e1 = (e1[0] / norm, e1[1] / norm, e1[2] / norm)
-    e2 = (ay * e1[2] - az * e1[1], az * e1[0] - ax * e1[2], ax * e1[1] - ay * e1[0])
-    return np.array((e1, e2))
