@@ -111,7 +111,7 @@ class WalkingController:
         targets, robot = self._targets, self.robot
         self.saturated = joint_pd_nb(
             targets.kp, targets.kd, targets.q_des, targets.qdot_des, data.time - self._t_tick,
-            data.qpos[robot.motor_qpos], data.qvel[robot.motor_dofs], targets.tau_ff,
+            data.qpos, data.qvel, robot.motor_qpos, robot.motor_dofs, targets.tau_ff,
             robot.gear, robot.ctrl_max, data.ctrl, self.tau)
 
     def report(self) -> InteractionReport | None:

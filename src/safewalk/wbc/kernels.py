@@ -641,8 +641,10 @@ def joint_pd_nb(
     q_des: np.ndarray,
     qdot_des: np.ndarray,
     elapsed: float,
-    q: np.ndarray,
-    qdot: np.ndarray,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    motor_qpos: np.ndarray,
+    motor_dofs: np.ndarray,
     tau_ff: np.ndarray,
     gear: np.ndarray,
     ctrl_max: np.ndarray,
@@ -651,18 +653,21 @@ def joint_pd_nb(
 ) -> bool:
     """Joint PD with feed-forward, converted to motor commands and clipped (every sim step).
 
-    τ = K_p (qᵈ + q̇ᵈ t_e − q) + K_d (q̇ᵈ − q̇) + τ_ff, with t_e the time since the planner set
-    qᵈ (the PD holds the planner's reference moving at q̇ᵈ between planner ticks); then
-    ctrl = clip(τ / gear, ±ctrl_max) and the applied joint torque gear × ctrl.
+    τ = K_p (qᵈ + q̇ᵈ t_e − q) + K_d (q̇ᵈ − q̇) + τ_ff, with t_e the time since the control tick
+    set qᵈ (the PD holds the tick's reference moving at q̇ᵈ in between); then
+    ctrl = clip(τ / gear, ±ctrl_max) and the applied joint torque gear × ctrl. The motors'
+    angles and rates are read from the full state through their addresses (no gathered copies).
 
     Args:
         kp: Joint stiffness (nu,) [N·m/rad].
         kd: Joint damping (nu,) [N·m·s/rad].
-        q_des: Planner position reference (nu,) [rad].
-        qdot_des: Planner velocity reference (nu,) [rad/s].
-        elapsed: Time since the planner tick [s].
-        q: Measured motor joint positions (nu,) [rad].
-        qdot: Measured motor joint velocities (nu,) [rad/s].
+        q_des: Position reference (nu,) [rad].
+        qdot_des: Velocity reference (nu,) [rad/s].
+        elapsed: Time since the control tick [s].
+        qpos: The configuration (MjData.qpos).
+        qvel: The velocities (MjData.qvel).
+        motor_qpos: qpos address of each motor joint (nu,).
+        motor_dofs: dof address of each motor joint (nu,).
         tau_ff: Feed-forward joint torque (nu,) [N·m].
         gear: Actuator gear ratios (nu,).
         ctrl_max: Motor command limits (nu,) [N·m motor side].
@@ -673,9 +678,9 @@ def joint_pd_nb(
         Whether any command was clipped.
     """
     saturated = False
-    for i in range(q.shape[0]):
-        torque = (kp[i] * (q_des[i] + qdot_des[i] * elapsed - q[i])
-                  + kd[i] * (qdot_des[i] - qdot[i]) + tau_ff[i])
+    for i in range(q_des.shape[0]):
+        torque = (kp[i] * (q_des[i] + qdot_des[i] * elapsed - qpos[motor_qpos[i]])
+                  + kd[i] * (qdot_des[i] - qvel[motor_dofs[i]]) + tau_ff[i])
         command = torque / gear[i]
         if command > ctrl_max[i]:
             command = ctrl_max[i]
