@@ -2,13 +2,16 @@
 
 Every stage boundary of a control tick is checked (``require_finite``), so a NaN is named where
 it first appears instead of surfacing as a NaN torque, a solver error or a silently reset
-simulation further down. Measured cost: about 9 µs per 1 ms control tick, 2–3 % of the loop.
+simulation further down. The check of an array is compiled (numba): a numpy ``isfinite().all()``
+costs several µs of call overhead on a 10-vector, the compiled loop well under one.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
 FAULT_LAYERS = ("physics", "perception", "navigation", "safety", "gait", "wbc")
@@ -43,5 +46,29 @@ def require_finite(layer: str, what: str, value: np.ndarray | Sequence[float]) -
     Raises:
         ControlFault: Some entry is NaN or infinite.
     """
-    if not np.isfinite(value).all():
+    if isinstance(value, np.ndarray):
+        finite = all_finite(value)
+    else:
+        finite = all(math.isfinite(v) for v in value)
+    if not finite:
         raise ControlFault(layer, f"non-finite {what}: {np.asarray(value).tolist()}")
+
+
+@numba.njit(cache=True)
+def all_finite(values: np.ndarray) -> bool:
+    """Whether every entry of ``values`` (any shape and layout) is finite."""
+    for v in values.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def max_abs(values: np.ndarray) -> float:
+    """The largest |v| over the entries of ``values`` (0 for none; a NaN entry gives NaN)."""
+    out = 0.0
+    for v in values.flat:
+        a = abs(v)
+        if a > out or a != a:
+            out = a
+    return out

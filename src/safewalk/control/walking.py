@@ -32,7 +32,7 @@ from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
 from safewalk.biped import Biped
 from safewalk.control.record import Composition, GaitSnapshot, TickRecord
 from safewalk.estimation.interaction import InteractionReport, InteractionSensing
-from safewalk.faults import ControlFault, require_finite
+from safewalk.faults import ControlFault, all_finite, require_finite
 from safewalk.gait.scheduler import GaitScheduler
 from safewalk.gait.stepping import SteppingLaw, StepPlan
 from safewalk.geometry import HeadingFrame
@@ -127,7 +127,7 @@ class WalkingController:
 
     def tick(self, data: mujoco.MjData) -> None:
         """One control tick (the stages in order, module docstring); sets ``record``."""
-        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+        if not (all_finite(data.qpos) and all_finite(data.qvel)):
             raise ControlFault("physics", f"non-finite robot state at t = {data.time:.4f} s")
         self._data = data
         self.robot.update(data)

@@ -293,6 +293,7 @@ class StepPlanner:
             raise ValueError(f"StepPlanner gain must be 2 finite numbers, got {gain!r}")
         self.model = model
         self.gain = _read_only(k)
+        self._k = (float(k[0]), float(k[1]))  # scalar math: this runs every control tick
 
     def step(self, x_pre_pred: ArrayLike, x_target_pre: ArrayLike, u_nominal: float) -> float:
         """Step length for the current swing.
@@ -305,7 +306,7 @@ class StepPlanner:
         Returns:
             Step u = u_nominal + K (x_pre_pred − x_target_pre) [m].
         """
-        k0, k1 = self.gain
+        k0, k1 = self._k
         return float(
             u_nominal
             + k0 * (x_pre_pred[0] - x_target_pre[0])

@@ -96,12 +96,13 @@ class SteppingLaw:
             self.observers = (make_observer(self.dob, self.model, self.gain),
                               make_observer(self.dob, self.model, self.gain))
         # Orbits are linear in (velocity, width): tabulate the unit responses once instead of
-        # solving the 2x2 fixed-point systems every tick.
-        self._p1_unit = p1_orbit(self.model, 1.0)[0]
+        # solving the 2x2 fixed-point systems every tick (as Python floats: scalar math on
+        # 2-vectors is faster than numpy's per-call overhead).
+        self._p1_unit = _floats(p1_orbit(self.model, 1.0)[0])
         unit_v = p2_orbit(self.model, 1.0, 0.0)
         unit_w = p2_orbit(self.model, 0.0, 1.0)
-        self._p2_velocity = (unit_v[0], unit_v[1])
-        self._p2_width = (unit_w[0], unit_w[1])
+        self._p2_velocity = (_floats(unit_v[0]), _floats(unit_v[1]))
+        self._p2_width = (_floats(unit_w[0]), _floats(unit_w[1]))
         self._speed_gain_rates = np.array([config.speed_gain_rate,
                                            config.lateral_speed_gain_rate])
         self.speed_gain = np.zeros(2)
@@ -180,9 +181,11 @@ class SteppingLaw:
         # Left swing (right stance) takes step u_a after the pre-impact state x_a, the right
         # swing u_b (``p2_orbit``).
         period, width = self.model.step_period, hc.step_width
-        x_star = vel_x * self._p1_unit
+        p1 = self._p1_unit
+        x_star = (vel_x * p1[0], vel_x * p1[1])
         side = 0 if swing == LEFT else 1
-        x_lat = vel_y * self._p2_velocity[side] + width * self._p2_width[side]
+        unit_v, unit_w = self._p2_velocity[side], self._p2_width[side]
+        x_lat = (vel_y * unit_v[0] + width * unit_w[0], vel_y * unit_v[1] + width * unit_w[1])
         u_lat = vel_y * period + (width if swing == LEFT else -width)
         step_x = self._law.step(x_pre[0:2], x_star, vel_x * period)
         step_y = self._law.step(x_pre[2:4], x_lat, u_lat)
@@ -261,3 +264,7 @@ class SteppingLaw:
                                       -hc.speed_gain_max, hc.speed_gain_max)
         self._previous_start = self._step_start
 
+
+def _floats(vector: NDArray[np.float64]) -> tuple[float, float]:
+    """A 2-vector as Python floats."""
+    return float(vector[0]), float(vector[1])

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from safewalk.control.factory import build_controller
-from safewalk.faults import ControlFault
+from safewalk.faults import ControlFault, all_finite, max_abs
 from safewalk.methods import method_spec
 from safewalk.runner.metrics import LOG_RATE_HZ, EpisodeAccount
 from safewalk.runner.summary import build_summary, status_detail, warnings
@@ -49,6 +49,9 @@ _BAD_STATE_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (MuJoCo reset the state)",
     mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl",
 }
+
+_NO_PUSH = np.zeros(3)
+_NO_PUSH.flags.writeable = False
 
 _LOG = logging.getLogger(__name__)
 
@@ -91,8 +94,11 @@ class Episode:
             self.scene, self.data, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
             self._barrier_threshold, radii, [o.size[2] for o in scenario.obstacles], log_every)
         layout = self.scene.layout
-        self._foot_geoms = set(layout.foot_geoms.tolist())
-        self._robot_geoms = set(layout.robot_geoms.tolist())
+        # Geoms whose contact with the floor is a fall: the robot's, but for its feet (indexed by
+        # geom id; the last entry, for the id -1 of "no floor contact", stays False).
+        self._non_foot = np.zeros(self.model.ngeom + 1, dtype=bool)
+        self._non_foot[layout.robot_geoms] = True
+        self._non_foot[layout.foot_geoms] = False
         self._floor = self.model.geom(FLOOR_GEOM).id
         # Called with the data after every step (kinematics computed), e.g. a video recorder.
         self.on_step: Callable[[mujoco.MjData], None] | None = None
@@ -116,6 +122,9 @@ class Episode:
         return self.account.force_samples
 
     def _push_force(self, t: float) -> np.ndarray:
+        """The external force on the pelvis at time ``t``, world (3,) [N] (read-only)."""
+        if not self.scenario.pushes:
+            return _NO_PUSH
         force = np.zeros(3)
         for push in self.scenario.pushes:
             if push.start_s <= t < push.start_s + push.duration_s:
@@ -124,17 +133,24 @@ class Episode:
 
     def _fall_reason(self) -> str:
         """Why the robot counts as fallen, or "" if it does not."""
-        if self.data.qpos[2] < FALL_HEIGHT:
-            return f"pelvis height {self.data.qpos[2]:.3f} m below {FALL_HEIGHT} m"
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
-            if other in self._robot_geoms and other not in self._foot_geoms:
-                body = self.model.body(self.model.geom_bodyid[other]).name
-                name = self.model.geom(other).name
-                what = f"geom '{name}'" if name else f"geom {other}"
-                return f"robot {what} of body '{body}' touched the floor"
-        return ""
+        d = self.data
+        if d.qpos[2] < FALL_HEIGHT:
+            return f"pelvis height {d.qpos[2]:.3f} m below {FALL_HEIGHT} m"
+        n = d.ncon
+        if n == 0:
+            return ""
+        geom1, geom2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        # The other geom of each floor contact (-1 for contacts without the floor); the first
+        # that belongs to the robot and is not a foot is the fall.
+        other = np.where(geom1 == self._floor, geom2, np.where(geom2 == self._floor, geom1, -1))
+        hits = np.flatnonzero((other >= 0) & self._non_foot[other])
+        if hits.size == 0:
+            return ""
+        geom = int(other[hits[0]])
+        body = self.model.body(self.model.geom_bodyid[geom]).name
+        name = self.model.geom(geom).name
+        what = f"geom '{name}'" if name else f"geom {geom}"
+        return f"robot {what} of body '{body}' touched the floor"
 
     def run(self, progress: bool = False) -> dict[str, Any]:
         """Simulate to the end or to a terminal event; return the summary dict."""
@@ -161,9 +177,11 @@ class Episode:
         ctrl.reset(d)
         on_step = self.on_step
         try:
+            push = _NO_PUSH
             for tick in range(n_ticks):
-                push = self._push_force(d.time)
-                d.xfrc_applied[pelvis, :3] = push
+                if scenario.pushes:
+                    push = self._push_force(d.time)
+                    d.xfrc_applied[pelvis, :3] = push
                 ctrl.step(d)
                 step2(m, d)
                 account.update(tick, ctrl.record, ctrl.tau, ctrl.saturated, push)
@@ -217,9 +235,9 @@ class Episode:
     def _divergence(self) -> str:
         """Why the simulation state is invalid, or "" if it is not."""
         d = self.data
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if not (all_finite(d.qpos) and all_finite(d.qvel)):
             return "non-finite simulation state"
-        speed = float(np.max(np.abs(d.qvel)))
+        speed = max_abs(d.qvel)
         if speed > DIVERGED_SPEED:
             return f"generalised velocity {speed:.3g} beyond {DIVERGED_SPEED:g}"
         for warning, what in _BAD_STATE_WARNINGS.items():
