@@ -25,6 +25,7 @@ from collections.abc import Callable
 from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 
 from safewalk.control.factory import build_controller
@@ -49,6 +50,30 @@ _BAD_STATE_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (MuJoCo reset the state)",
     mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl",
 }
+
+@numba.njit(cache=True)
+def first_floor_contact(geom1: np.ndarray, geom2: np.ndarray, ncon: int, floor: int,
+                        watched: np.ndarray) -> int:
+    """The first geom in contact with ``floor`` that ``watched`` flags, or −1.
+
+    Args:
+        geom1: ``MjData.contact.geom1``.
+        geom2: ``MjData.contact.geom2``.
+        ncon: Number of contacts.
+        floor: Geom id of the floor.
+        watched: Per geom id, whether its floor contact counts.
+    """
+    for i in range(ncon):
+        if geom1[i] == floor:
+            other = geom2[i]
+        elif geom2[i] == floor:
+            other = geom1[i]
+        else:
+            continue
+        if watched[other]:
+            return other
+    return -1
+
 
 _NO_PUSH = np.zeros(3)
 _NO_PUSH.flags.writeable = False
@@ -94,9 +119,8 @@ class Episode:
             self.scene, self.data, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
             self._barrier_threshold, radii, [o.size[2] for o in scenario.obstacles], log_every)
         layout = self.scene.layout
-        # Geoms whose contact with the floor is a fall: the robot's, but for its feet (indexed by
-        # geom id; the last entry, for the id -1 of "no floor contact", stays False).
-        self._non_foot = np.zeros(self.model.ngeom + 1, dtype=bool)
+        # Geoms whose contact with the floor is a fall: the robot's, but for its feet.
+        self._non_foot = np.zeros(self.model.ngeom, dtype=bool)
         self._non_foot[layout.robot_geoms] = True
         self._non_foot[layout.foot_geoms] = False
         self._floor = self.model.geom(FLOOR_GEOM).id
@@ -136,17 +160,13 @@ class Episode:
         d = self.data
         if d.qpos[2] < FALL_HEIGHT:
             return f"pelvis height {d.qpos[2]:.3f} m below {FALL_HEIGHT} m"
-        n = d.ncon
-        if n == 0:
+        if d.ncon == 0:
             return ""
-        geom1, geom2 = d.contact.geom1[:n], d.contact.geom2[:n]
-        # The other geom of each floor contact (-1 for contacts without the floor); the first
-        # that belongs to the robot and is not a foot is the fall.
-        other = np.where(geom1 == self._floor, geom2, np.where(geom2 == self._floor, geom1, -1))
-        hits = np.flatnonzero((other >= 0) & self._non_foot[other])
-        if hits.size == 0:
+        contact = d.contact
+        geom = first_floor_contact(contact.geom1, contact.geom2, d.ncon, self._floor,
+                                   self._non_foot)
+        if geom < 0:
             return ""
-        geom = int(other[hits[0]])
         body = self.model.body(self.model.geom_bodyid[geom]).name
         name = self.model.geom(geom).name
         what = f"geom '{name}'" if name else f"geom {geom}"
@@ -240,7 +260,8 @@ class Episode:
         speed = max_abs(d.qvel)
         if speed > DIVERGED_SPEED:
             return f"generalised velocity {speed:.3g} beyond {DIVERGED_SPEED:g}"
+        counts = d.warning.number
         for warning, what in _BAD_STATE_WARNINGS.items():
-            if d.warning[warning].number > 0:
+            if counts[warning] > 0:
                 return f"MuJoCo warning: {what}"
         return ""
