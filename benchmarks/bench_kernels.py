@@ -23,6 +23,7 @@ import numpy as np
 from timing import time_calls
 
 from safewalk.wbc import kernels as nb
+from safewalk.wbc import linalg as la
 
 # The numpy reference is a test oracle: it lives with the tests, outside the package.
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
@@ -39,6 +40,7 @@ import time
 t0 = time.perf_counter()
 import numpy as np
 from safewalk.wbc import kernels as nb
+from safewalk.wbc import linalg as la
 print("import", time.perf_counter() - t0)
 rng = np.random.default_rng(0)
 jh, extra, task = rng.normal(size=(19, 32)), rng.normal(size=(1, 32)), rng.normal(size=(11, 32))
@@ -46,11 +48,11 @@ jh[:4] = np.eye(4, 32, 8)  # locked springs
 e, v, c = rng.normal(size=11), rng.normal(size=11), rng.normal(size=32)
 dofs, mask = np.arange(10, dtype=np.int64), np.zeros(10, dtype=np.bool_)
 calls = [
-    ("nullspace_basis_nb", lambda: nb.nullspace_basis_nb(jh)),
-    ("nullspace_reduce_nb", lambda: nb.nullspace_reduce_nb(nb.nullspace_basis_nb(jh), extra)),
-    ("projected_ik_nb", lambda: nb.projected_ik_nb(task, nb.nullspace_basis_nb(jh), e, v, 1e-4)),
+    ("nullspace_basis_nb", lambda: la.nullspace_basis_nb(jh)),
+    ("nullspace_reduce_nb", lambda: la.nullspace_reduce_nb(la.nullspace_basis_nb(jh), extra)),
+    ("projected_ik_nb", lambda: nb.projected_ik_nb(task, la.nullspace_basis_nb(jh), e, v, 1e-4)),
     ("gravity_feedforward_nb",
-     lambda: nb.gravity_feedforward_nb(nb.nullspace_basis_nb(jh), dofs, c, mask, 1e-6)),
+     lambda: nb.gravity_feedforward_nb(la.nullspace_basis_nb(jh), dofs, c, mask, 1e-6)),
     ("wbc_solve_nb",
      lambda: nb.wbc_solve_nb(jh, 14, task, e, v, 1e-4, extra, True, dofs, c, mask, 1e-6, 32)),
 ]
@@ -83,19 +85,19 @@ def _cases(rng: np.random.Generator) -> list[tuple[str, Callable[[], object],
         jh[np.arange(4), np.array([10, 11, 23, 24])] = 1.0
         task = rng.normal(size=(k, NV))
         err, vel = rng.normal(size=k), rng.normal(size=k)
-        z = nb.nullspace_basis_nb(jh)
+        z = la.nullspace_basis_nb(jh)
         ff_jh = np.vstack((jh, rng.normal(size=(1, NV)))) if phase == "SS" else (
             rng.normal(size=(m_ff, NV)))
-        z_ff = nb.nullspace_basis_nb(ff_jh)
+        z_ff = la.nullspace_basis_nb(ff_jh)
         passive = toe_passive if phase == "SS" else none_passive
         cases += [
             (f"{phase} nullspace_basis {m_ik}x{NV}",
-             lambda jh=jh: ref.nullspace_basis(jh), lambda jh=jh: nb.nullspace_basis_nb(jh)),
+             lambda jh=jh: ref.nullspace_basis(jh), lambda jh=jh: la.nullspace_basis_nb(jh)),
             (f"{phase} projected_ik {k}x{NV}",
              lambda t=task, z=z, e=err, v=vel: ref.projected_ik(t, z, e, v, IK_RCOND),
              lambda t=task, z=z, e=err, v=vel: nb.projected_ik_nb(t, z, e, v, IK_RCOND)),
             (f"{phase} nullspace_basis {m_ff}x{NV} (FF)",
-             lambda a=ff_jh: ref.nullspace_basis(a), lambda a=ff_jh: nb.nullspace_basis_nb(a)),
+             lambda a=ff_jh: ref.nullspace_basis(a), lambda a=ff_jh: la.nullspace_basis_nb(a)),
             (f"{phase} gravity_feedforward",
              lambda z=z_ff, p=passive: ref.gravity_feedforward(z, MOTOR_DOFS, bias, p, FF_RCOND),
              lambda z=z_ff, p=passive: nb.gravity_feedforward_nb(z, MOTOR_DOFS, bias, p,
@@ -105,7 +107,7 @@ def _cases(rng: np.random.Generator) -> list[tuple[str, Callable[[], object],
             extra = np.ascontiguousarray(ff_jh[-1:])
             cases.append(("SS nullspace_reduce +1 row (vs FF QR)",
                           lambda a=ff_jh: ref.nullspace_basis(a),
-                          lambda z=z, x=extra: nb.nullspace_reduce_nb(z, x)))
+                          lambda z=z, x=extra: la.nullspace_reduce_nb(z, x)))
             ff_arg, extends = extra, True
         else:
             # The closure plus the feet's 6 force rows.

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from safewalk.wbc import kernels as nb
+from safewalk.wbc import linalg as la
 from wbc_reference import gravity_feedforward, nullspace_basis, projected_ik
 
 # (constraint rows, task rows, nv): single and double support of the robot alone (nv 32), the
@@ -24,83 +25,12 @@ def _motor_dofs(rng: np.random.Generator, n: int, nu: int) -> np.ndarray:
     return np.sort(rng.choice(n, size=nu, replace=False)).astype(np.int64)
 
 
-@pytest.mark.parametrize(("m", "n"), [(19, 32), (24, 32), (20, 32), (20, 38), (7, 20), (1, 2)])
-def test_nullspace_basis_is_orthonormal_annihilated_and_equals_numpy_qr(m, n):
-    rng = np.random.default_rng(m * n)
-    jh = rng.normal(size=(m, n))
-    z = nb.nullspace_basis_nb(jh)
-    assert z.shape == (n, n - m)
-    assert z.flags.c_contiguous
-    np.testing.assert_allclose(jh @ z, 0.0, atol=1e-12)
-    np.testing.assert_allclose(z.T @ z, np.eye(n - m), atol=1e-12)
-    projector = z @ z.T
-    np.testing.assert_allclose(projector @ projector, projector, atol=1e-12)
-    # Same reflector signs as LAPACK: the very same basis, not just the same span.
-    np.testing.assert_allclose(z, nullspace_basis(jh), atol=1e-10)
-
-
-def test_nullspace_basis_skips_columns_that_are_already_reduced():
-    # Rows e_0 and e_2 (and a row with zeros below the diagonal) need no reflection at all.
-    jh = np.zeros((3, 6))
-    jh[0, 0] = 1.0
-    jh[1, 2] = -2.0
-    jh[2, :3] = [0.5, 0.0, 1.0]
-    jh[2, 5] = 3.0
-    z = nb.nullspace_basis_nb(jh)
-    np.testing.assert_allclose(jh @ z, 0.0, atol=1e-14)
-    np.testing.assert_allclose(z.T @ z, np.eye(3), atol=1e-14)
-    np.testing.assert_allclose(z @ z.T, nullspace_basis(jh) @ nullspace_basis(jh).T, atol=1e-14)
-
-
-def test_nullspace_basis_with_a_dependent_row_still_annihilates():
-    # Outside the contract (full row rank), but the basis must stay safe to project with.
-    rng = np.random.default_rng(9)
-    jh = rng.normal(size=(6, 12))
-    jh[4] = 2.0 * jh[1] - jh[3]
-    z = nb.nullspace_basis_nb(jh)
-    np.testing.assert_allclose(jh @ z, 0.0, atol=1e-12)
-    np.testing.assert_allclose(z.T @ z, np.eye(6), atol=1e-12)
-
-
-def test_nullspace_basis_rejects_too_many_rows():
-    with pytest.raises(ValueError, match="fewer rows"):
-        nb.nullspace_basis_nb(np.ones((4, 4)))
-
-
-@pytest.mark.parametrize("shape", [(11, 13), (6, 8), (12, 10), (7, 7), (1, 5), (5, 1)])
-def test_jacobi_svd_matches_lapack(shape):
-    rng = np.random.default_rng(sum(shape))
-    x = rng.normal(size=shape)
-    u, s, vt = nb._svd_compact(x)
-    size = min(shape)
-    assert u.shape == (shape[0], size) and vt.shape == (size, shape[1])
-    np.testing.assert_allclose(s, np.linalg.svd(x, compute_uv=False), rtol=1e-12)
-    np.testing.assert_allclose((u * s) @ vt, x, atol=1e-13)
-    np.testing.assert_allclose(u.T @ u, np.eye(size), atol=1e-13)
-    np.testing.assert_allclose(vt @ vt.T, np.eye(size), atol=1e-13)
-
-
-def test_jacobi_svd_keeps_tiny_singular_values_accurate():
-    # Graded spectrum like the double-support feed-forward (a ~1e-9 internal mode).
-    rng = np.random.default_rng(3)
-    sigma = np.array([2.0, 1.0, 0.3, 1e-3, 1e-6, 1e-9])
-    u, s, vt = nb._svd_compact(_with_singular_values(rng, 12, 6, sigma))
-    np.testing.assert_allclose(s, sigma, rtol=1e-6)
-    # An exactly rank-deficient matrix: the zero singular value gets zero vectors.
-    x = np.zeros((3, 4))
-    x[0, 1] = 2.0
-    x[2, 3] = -1.0
-    u, s, vt = nb._svd_compact(x)
-    np.testing.assert_allclose(s, [2.0, 1.0, 0.0], atol=1e-15)
-    np.testing.assert_allclose((u * s) @ vt, x, atol=1e-15)
-
-
 @pytest.mark.parametrize(("m", "k", "n"), IK_SHAPES)
 def test_projected_ik_matches_reference(m, k, n):
     rng = np.random.default_rng(100 * m + k)
     jh, task = rng.normal(size=(m, n)), rng.normal(size=(k, n))
     err, vel = rng.normal(size=k), rng.normal(size=k)
-    dq, qdot, rank = nb.projected_ik_nb(task, nb.nullspace_basis_nb(jh), err, vel, 1e-4)
+    dq, qdot, rank = nb.projected_ik_nb(task, la.nullspace_basis_nb(jh), err, vel, 1e-4)
     # The reference gets numpy's basis: the step must not depend on the basis. (k ≤ n − m
     # takes the Cholesky path, k > n − m the SVD path.)
     ref = projected_ik(task, nullspace_basis(jh), err, vel, rcond=1e-4)
@@ -131,7 +61,7 @@ def test_projected_ik_drops_duplicated_and_conflicting_rows():
     task = rng.normal(size=(11, 32))
     task[7] = task[2]  # the same output twice with conflicting targets
     err, vel = rng.normal(size=11), rng.normal(size=11)
-    z = nb.nullspace_basis_nb(jh)
+    z = la.nullspace_basis_nb(jh)
     dq, qdot, rank = nb.projected_ik_nb(task, z, err, vel, 1e-4)
     ref = projected_ik(task, z, err, vel, rcond=1e-4)
     assert rank == ref.rank == 10
@@ -146,7 +76,7 @@ def test_projected_ik_drops_duplicated_and_conflicting_rows():
 
 
 def test_projected_ik_without_any_task_motion_is_zero():
-    z = nb.nullspace_basis_nb(np.eye(3, 6))
+    z = la.nullspace_basis_nb(np.eye(3, 6))
     task = np.zeros((2, 6))
     task[:, :3] = 1.0  # acts only on frozen dofs
     dq, qdot, rank = nb.projected_ik_nb(task, z, np.ones(2), np.ones(2), 1e-4)
@@ -155,7 +85,7 @@ def test_projected_ik_without_any_task_motion_is_zero():
 
 
 def test_non_finite_matrices_raise_instead_of_truncating_to_zero():
-    z = nb.nullspace_basis_nb(np.eye(3, 6))
+    z = la.nullspace_basis_nb(np.eye(3, 6))
     task = np.ones((2, 6))
     task[1, 4] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
@@ -167,7 +97,7 @@ def test_non_finite_matrices_raise_instead_of_truncating_to_zero():
 
 
 def test_projected_ik_rejects_mismatched_shapes():
-    z = nb.nullspace_basis_nb(np.eye(3, 6))
+    z = la.nullspace_basis_nb(np.eye(3, 6))
     with pytest.raises(ValueError, match="disagree"):
         nb.projected_ik_nb(np.ones((2, 5)), z, np.ones(2), np.ones(2), 1e-4)
     with pytest.raises(ValueError, match="disagree"):
@@ -178,7 +108,7 @@ def test_projected_ik_rejects_mismatched_shapes():
 def test_gravity_feedforward_matches_lstsq(m, n):
     rng = np.random.default_rng(m + n)
     nu = min(10, n - m - 1)
-    z = nb.nullspace_basis_nb(rng.normal(size=(m, n)))
+    z = la.nullspace_basis_nb(rng.normal(size=(m, n)))
     dofs, bias = _motor_dofs(rng, n, nu), rng.normal(size=n)
     passive = np.zeros(nu, dtype=np.bool_)
     passive[nu // 2] = True
@@ -200,7 +130,7 @@ def test_gravity_feedforward_recovers_balancing_torques():
     bias += jh.T @ rng.normal(size=20)
     mask = np.zeros(10, dtype=np.bool_)
     np.testing.assert_allclose(
-        nb.gravity_feedforward_nb(nb.nullspace_basis_nb(jh), dofs, bias, mask, 1e-6), tau_true,
+        nb.gravity_feedforward_nb(la.nullspace_basis_nb(jh), dofs, bias, mask, 1e-6), tau_true,
         atol=1e-9)
 
 
@@ -224,31 +154,13 @@ def test_gravity_feedforward_truncates_like_lstsq(rcond, kept):
 
 
 def test_gravity_feedforward_rejects_bad_indices_and_shapes():
-    z = nb.nullspace_basis_nb(np.eye(3, 8))
+    z = la.nullspace_basis_nb(np.eye(3, 8))
     mask = np.zeros(2, dtype=np.bool_)
     with pytest.raises(ValueError, match="out of range"):
         nb.gravity_feedforward_nb(z, np.array([1, 8], dtype=np.int64), np.ones(8), mask, 1e-6)
     with pytest.raises(ValueError, match="disagree"):
         nb.gravity_feedforward_nb(z, np.array([1, 2], dtype=np.int64), np.ones(8),
                                   np.zeros(3, dtype=np.bool_), 1e-6)
-
-
-@pytest.mark.parametrize(("m", "p", "n"), [(19, 1, 32), (14, 6, 32), (19, 3, 38), (2, 2, 7)])
-def test_nullspace_reduce_spans_null_of_stacked_rows(m, p, n):
-    rng = np.random.default_rng(m + p + n)
-    jh, rows = rng.normal(size=(m, n)), rng.normal(size=(p, n))
-    reduced = nb.nullspace_reduce_nb(nb.nullspace_basis_nb(jh), rows)
-    assert reduced.shape == (n, n - m - p)
-    np.testing.assert_allclose(np.vstack((jh, rows)) @ reduced, 0.0, atol=1e-12)
-    np.testing.assert_allclose(reduced.T @ reduced, np.eye(n - m - p), atol=1e-12)
-    # Same projector as a fresh QR of the stack: the same subspace, not just a subspace of it.
-    direct = nullspace_basis(np.vstack((jh, rows)))
-    np.testing.assert_allclose(reduced @ reduced.T, direct @ direct.T, atol=1e-12)
-
-
-def test_nullspace_reduce_rejects_mismatched_rows():
-    with pytest.raises(ValueError, match="fewer columns"):
-        nb.nullspace_reduce_nb(nb.nullspace_basis_nb(np.eye(2, 6)), np.ones((1, 5)))
 
 
 def _tick_inputs(rng: np.random.Generator, n_closure: int, n_contact: int, k: int,
@@ -275,18 +187,6 @@ def _tick_inputs(rng: np.random.Generator, n_closure: int, n_contact: int, k: in
         "dofs": _motor_dofs(rng, n, nu), "bias": rng.normal(size=n + extra),
         "passive": passive, "n": n,
     }
-
-
-def test_locked_nullspace_basis_spans_the_null_space_of_the_whole_matrix():
-    x = _tick_inputs(np.random.default_rng(9), 14, 0, 1, 1)
-    jh, n = x["jh"], x["n"]
-    z = nb.locked_nullspace_basis_nb(jh, n)
-    full = nullspace_basis(jh[:, :n])
-    assert z.shape == full.shape
-    np.testing.assert_allclose(jh[:, :n] @ z, 0.0, atol=1e-12)
-    np.testing.assert_allclose(z.T @ z, np.eye(z.shape[1]), atol=1e-12)
-    np.testing.assert_allclose(z @ z.T, full @ full.T, atol=1e-12)  # the same projector
-    assert np.all(z[[3, 17]] == 0.0)  # the locked dofs never move
 
 
 @pytest.mark.parametrize(("n_contact", "k", "ff_rows", "extends"),

@@ -13,6 +13,12 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
+from numba import types as nt
+
+# The arrays the control tick checks: 1-D and 2-D, writable or read-only (perception's),
+# compiled eagerly at import (cached), so that no episode pays for compilation.
+_CHECKED = tuple(nt.Array(nt.float64, ndim, "C", readonly=readonly)
+                 for ndim in (1, 2) for readonly in (False, True))
 
 FAULT_LAYERS = ("physics", "perception", "navigation", "safety", "gait", "wbc")
 """Where a `ControlFault` can be detected, in the order data flows through a control tick."""
@@ -54,7 +60,7 @@ def require_finite(layer: str, what: str, value: np.ndarray | Sequence[float]) -
         raise ControlFault(layer, f"non-finite {what}: {np.asarray(value).tolist()}")
 
 
-@numba.njit(cache=True)
+@numba.njit([(array,) for array in _CHECKED], cache=True)
 def all_finite(values: np.ndarray) -> bool:
     """Whether every entry of ``values`` (any shape and layout) is finite."""
     for v in values.flat:
@@ -63,7 +69,7 @@ def all_finite(values: np.ndarray) -> bool:
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit((nt.float64[::1],), cache=True)
 def max_abs(values: np.ndarray) -> float:
     """The largest |v| over the entries of ``values`` (0 for none; a NaN entry gives NaN)."""
     out = 0.0

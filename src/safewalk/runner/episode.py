@@ -27,6 +27,7 @@ from typing import Any
 import mujoco
 import numba
 import numpy as np
+from numba import types as nt
 
 from safewalk.control.factory import build_controller
 from safewalk.faults import ControlFault, all_finite, max_abs
@@ -51,7 +52,7 @@ _BAD_STATE_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl",
 }
 
-@numba.njit(cache=True)
+@numba.njit((nt.int32[:], nt.int32[:], nt.int64, nt.int64, nt.boolean[::1]), cache=True)
 def first_floor_contact(geom1: np.ndarray, geom2: np.ndarray, ncon: int, floor: int,
                         watched: np.ndarray) -> int:
     """The first geom in contact with ``floor`` that ``watched`` flags, or −1.

@@ -13,6 +13,11 @@ import math
 
 import numba
 import numpy as np
+from numba import types as nt
+
+# Argument types of the entry points, compiled eagerly at import (cached): see wbc.kernels.
+_F1 = nt.float64[::1]
+_F2 = nt.float64[:, ::1]
 
 
 @numba.njit(cache=True)
@@ -57,7 +62,7 @@ def _rotation_rate(jac_rot: np.ndarray, qvel: np.ndarray, i: int) -> float:
     return acc
 
 
-@numba.njit(cache=True)
+@numba.njit((_F1, _F1, _F2, _F1, nt.float64, _F2, _F1, nt.int64), cache=True)
 def pelvis_rows_nb(q_des: np.ndarray, q: np.ndarray, jac_rot: np.ndarray, qvel: np.ndarray,
                    damping_time: float, task: np.ndarray, error: np.ndarray,
                    row: int) -> None:
@@ -68,7 +73,8 @@ def pelvis_rows_nb(q_des: np.ndarray, q: np.ndarray, jac_rot: np.ndarray, qvel: 
         task[row + i, :] = jac_rot[i, :]
 
 
-@numba.njit(cache=True)
+@numba.njit((_F1, _F1, _F2, _F2, _F1, _F2, nt.float64, nt.float64, nt.float64, nt.float64,
+             nt.float64, _F1, _F1, _F1, _F1, _F1, _F2, _F2, _F2, _F2, _F1, _F1), cache=True)
 def single_support_rows_nb(
     pelvis_quat_des: np.ndarray, pelvis_quat: np.ndarray, pelvis_jac_pos: np.ndarray,
     pelvis_jac_rot: np.ndarray, qvel: np.ndarray, com_jac: np.ndarray, com_z: float,

@@ -111,17 +111,20 @@ class CassieBiped:
         legs = index.legs
         self._touch_adr = np.array([int(model.sensor_adr[model.sensor(f"{side}-foot-touch").id])
                                     for side in LEG_NAMES])
-        self._foot_bodies = np.array([leg.foot_body for leg in legs])
-        self._foot_joints = np.array([leg.foot_joint_id for leg in legs])
-        self._foot_geoms = np.array([leg.foot_geom for leg in legs])
-        self._spring_qpos = np.concatenate([leg.spring_qpos for leg in legs])
-        self._tarsus_qpos = np.array([leg.tarsus_qpos for leg in legs])
-        self._knee_qpos = np.array([leg.knee_qpos for leg in legs])
+        # Index arrays as int64, the type the compiled kernels take (MuJoCo's are int32).
+        self._foot_bodies = np.array([leg.foot_body for leg in legs], dtype=np.int64)
+        self._foot_joints = np.array([leg.foot_joint_id for leg in legs], dtype=np.int64)
+        self._foot_geoms = np.array([leg.foot_geom for leg in legs], dtype=np.int64)
+        self._spring_qpos = np.concatenate([leg.spring_qpos for leg in legs]).astype(np.int64)
+        self._tarsus_qpos = np.array([leg.tarsus_qpos for leg in legs], dtype=np.int64)
+        self._knee_qpos = np.array([leg.knee_qpos for leg in legs], dtype=np.int64)
         # holonomic_rows layout per leg k: rows 5k..5k+2 achilles, 5k+3..5k+4 plantar (projected
         # on the two directions orthogonal to the foot-joint axis). Rows of efc_J: 3 per connect.
-        self._achilles_dest = np.concatenate([5 * k + np.arange(3) for k in range(2)])
-        self._achilles_src = np.concatenate([3 * leg.achilles_eq + np.arange(3) for leg in legs])
-        self._plantar_src = np.array([3 * leg.plantar_eq for leg in legs])
+        self._achilles_dest = np.concatenate([5 * k + np.arange(3) for k in range(2)]).astype(
+            np.int64)
+        self._achilles_src = np.concatenate([3 * leg.achilles_eq + np.arange(3)
+                                             for leg in legs]).astype(np.int64)
+        self._plantar_src = np.array([3 * leg.plantar_eq for leg in legs], dtype=np.int64)
         # Passive toe per stance leg; no passive motor in double support.
         self._passive = np.zeros((3, self.nu), bool)
         for leg in range(2):

@@ -13,6 +13,12 @@ import math
 
 import numba
 import numpy as np
+from numba import types as nt
+
+# Argument types, compiled eagerly at import (cached), so no episode pays for compilation.
+_F1 = nt.float64[::1]
+_F2 = nt.float64[:, ::1]
+_I1 = nt.int64[::1]
 
 
 @numba.njit(cache=True)
@@ -24,7 +30,8 @@ def _point(xpos: np.ndarray, xmat: np.ndarray, body: int, local: np.ndarray,
                   + xmat[body, 3 * i + 2] * local[2])
 
 
-@numba.njit(cache=True)
+@numba.njit((_F2, _F2, _F2, _F2, _F2, _F1, nt.int64, _I1, _I1, _I1, _F1, _I1, _I1, _I1, _F1,
+             _F1, _F2, _I1, _F2, _F2, _F2, _F2, _F1, _F1), cache=True)
 def measured_state_nb(
     xpos: np.ndarray, xmat: np.ndarray, xanchor: np.ndarray, xaxis: np.ndarray,
     geom_xmat: np.ndarray, efc_j: np.ndarray, nv: int, feet: np.ndarray, foot_joints: np.ndarray,
@@ -109,7 +116,7 @@ def measured_state_nb(
             holonomic[5 * k + 4, c] = f0 * r0 + f1 * r1 + f2 * r2
 
 
-@numba.njit(cache=True)
+@numba.njit((_F1, _I1, _I1, _I1, _F1, _F1, _F1), cache=True)
 def rigid_qpos_nb(qpos: np.ndarray, spring_qpos: np.ndarray, knee_qpos: np.ndarray,
                   tarsus_qpos: np.ndarray, knee_table: np.ndarray, tarsus_table: np.ndarray,
                   out: np.ndarray) -> None:
@@ -131,7 +138,7 @@ def rigid_qpos_nb(qpos: np.ndarray, spring_qpos: np.ndarray, knee_qpos: np.ndarr
         out[tarsus_qpos[k]] = np.interp(qpos[knee_qpos[k]], knee_table, tarsus_table)
 
 
-@numba.njit(cache=True)
+@numba.njit((_F2, _F2, _F2, _I1, _F1, _F2, _F2), cache=True)
 def rigid_feet_nb(xpos: np.ndarray, xmat: np.ndarray, xquat: np.ndarray, feet: np.ndarray,
                   foot_centre: np.ndarray, swing_point: np.ndarray,
                   swing_quat: np.ndarray) -> None:
