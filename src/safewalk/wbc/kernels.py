@@ -36,7 +36,9 @@ import numpy as np
 from numba import types as nt
 
 from safewalk.wbc.linalg import (
+    cholesky_solve,
     full_row_rank_solve,
+    gram_cholesky,
     locked_nullspace_basis_nb,
     matmul,
     nullspace_reduce_nb,
@@ -124,9 +126,11 @@ def gravity_feedforward_nb(
     passive_mask: np.ndarray,
     rcond: float,
 ) -> np.ndarray:
-    """Motor torques τ solving Z[motor_dofs]ᵀ τ = Zᵀ c by truncated SVD (compiled reference).
+    """Motor torques τ solving Z[motor_dofs]ᵀ τ = Zᵀ c in the least-squares sense.
 
     Static balance S τ + J_hᵀ λ = c projected onto null(J_h) drops the constraint forces λ.
+    When the (r, nu) system provably has full column rank at the cut-off, the normal equations
+    by Cholesky give the same answer (``linalg.gram_cholesky``); otherwise the truncated SVD.
     The (r, nu) system is solved in the least-squares, minimum-norm sense with singular values
     σ_i ≤ rcond·σ_max discarded, as ``np.linalg.lstsq(lhs, rhs, rcond)`` does (``docs/design.md``
     §5.10: no regularised normal equations). Passive motors are zeroed after the solve.
@@ -160,6 +164,19 @@ def gravity_feedforward_nb(
         c_ell = bias[ell]
         for i in range(r):
             rhs[i] += basis[ell, i] * c_ell
+    # Full column rank proven (every singular value kept): the normal equations, lhsᵀ lhs τ =
+    # lhsᵀ rhs, by Cholesky; else the truncated SVD.
+    factor = gram_cholesky(lhs.T, rcond)
+    if factor is not None:
+        projected = np.zeros(nu)
+        for j in range(nu):
+            for i in range(r):
+                projected[j] += lhs[i, j] * rhs[i]
+        tau = cholesky_solve(factor, projected)
+        for j in range(nu):
+            if passive_mask[j]:
+                tau[j] = 0.0
+        return tau
     u, s, vt = svd_compact(lhs)
     rank = rank_at(s, rcond)
     tau = np.zeros(nu)

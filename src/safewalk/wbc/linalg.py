@@ -348,19 +348,17 @@ def locked_nullspace_basis_nb(jh: np.ndarray, n: int) -> np.ndarray:
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
-def full_row_rank_solve(
-    a: np.ndarray, e: np.ndarray, v: np.ndarray, rcond: float
-) -> np.ndarray | None:
-    """Aᵀ (A Aᵀ)⁻¹ [e, v] when A (k, r) has full row rank with every σ_i > rcond·σ_max.
+def gram_cholesky(a: np.ndarray, rcond: float) -> np.ndarray | None:
+    """Cholesky factor L of G = A Aᵀ when A (k, r) provably keeps every σ_i > rcond·σ_max.
 
-    With G = A Aᵀ = L Lᵀ (Cholesky), σ_max² = λ_max(G) ≤ trace G and σ_min² = λ_min(G) ≥
-    1 / trace G⁻¹ = 1 / ‖L⁻¹‖_F². If the bound ratio (1 / trace G⁻¹) / trace G exceeds rcond²,
-    the truncated pseudo-inverse keeps every singular value and equals Aᵀ G⁻¹ exactly; the
-    test is conservative (by at most a factor k²), so a doubtful case takes the SVD path, and
-    so does a full-rank but ill-conditioned one (``_CHOLESKY_MIN_RATIO``).
+    σ_max² = λ_max(G) ≤ trace G and σ_min² = λ_min(G) ≥ 1 / trace G⁻¹ = 1 / ‖L⁻¹‖_F². If the
+    bound ratio (1 / trace G⁻¹) / trace G exceeds rcond², a truncated pseudo-inverse of A keeps
+    every singular value, so the normal equations solve the same problem exactly. The test is
+    conservative (by at most a factor k²): a doubtful case returns None for the SVD path, and so
+    does a full-rank but ill-conditioned one (``_CHOLESKY_MIN_RATIO``).
 
     Returns:
-        y (r, 2), or None when full rank is not proven.
+        L (k, k), lower triangular (the upper part is garbage), or None.
     """
     k, r = a.shape
     if k > r:
@@ -377,7 +375,6 @@ def full_row_rank_solve(
         trace += g[i, i]
     if not trace > 0.0:
         return None
-    # Cholesky, lower triangle in place.
     for j in range(k):
         d = g[j, j]
         for c in range(j):
@@ -406,25 +403,47 @@ def full_row_rank_solve(
             inv_trace += col[i] * col[i]
     if not (1.0 / inv_trace) > max(rcond * rcond, _CHOLESKY_MIN_RATIO) * trace:
         return None
-    # w = G⁻¹ [e, v] by two triangular solves, then y = Aᵀ w.
-    w = np.empty((k, 2))
-    for t in range(2):
-        rhs = e if t == 0 else v
-        for i in range(k):
-            acc = rhs[i]
-            for c in range(i):
-                acc -= g[i, c] * w[c, t]
-            w[i, t] = acc / g[i, i]
-        for i in range(k - 1, -1, -1):
-            acc = w[i, t]
-            for c in range(i + 1, k):
-                acc -= g[c, i] * w[c, t]
-            w[i, t] = acc / g[i, i]
+    return g
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def cholesky_solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """X with L Lᵀ x = b, L the lower triangle of ``factor`` (two triangular solves)."""
+    k = b.shape[0]
+    x = np.empty(k)
+    for i in range(k):
+        acc = b[i]
+        for c in range(i):
+            acc -= factor[i, c] * x[c]
+        x[i] = acc / factor[i, i]
+    for i in range(k - 1, -1, -1):
+        acc = x[i]
+        for c in range(i + 1, k):
+            acc -= factor[c, i] * x[c]
+        x[i] = acc / factor[i, i]
+    return x
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def full_row_rank_solve(
+    a: np.ndarray, e: np.ndarray, v: np.ndarray, rcond: float
+) -> np.ndarray | None:
+    """Aᵀ (A Aᵀ)⁻¹ [e, v] when A (k, r) provably keeps every σ_i > rcond·σ_max (else None).
+
+    The minimum-norm solutions of A y = e and A y = v through `gram_cholesky`.
+
+    Returns:
+        y (r, 2), or None when full rank is not proven.
+    """
+    factor = gram_cholesky(a, rcond)
+    if factor is None:
+        return None
+    w_e = cholesky_solve(factor, e)
+    w_v = cholesky_solve(factor, v)
+    k, r = a.shape
     y = np.zeros((r, 2))
     for i in range(k):
-        w0 = w[i, 0]
-        w1 = w[i, 1]
         for c in range(r):
-            y[c, 0] += a[i, c] * w0
-            y[c, 1] += a[i, c] * w1
+            y[c, 0] += a[i, c] * w_e[i]
+            y[c, 1] += a[i, c] * w_v[i]
     return y
