@@ -21,6 +21,12 @@ Conventions shared by every kernel:
   ``LinAlgError``) rather than silently truncating everything to rank 0; non-finite errors,
   velocities or bias forces propagate into the outputs as in the reference.
 
+No kernel uses ``fastmath``: reassociation and FMA contraction let LLVM round differently
+depending on what it inlined, so a kernel compiled in this process and the same kernel loaded
+from the on-disk cache gave results a few ulps apart, and runs stopped being bit-identical
+across processes (``tests/test_runner_determinism.py``). Plain IEEE arithmetic rounds the same
+whatever the compilation context.
+
 All kernels use ``cache=True``. The two the controller calls, :func:`wbc_solve_nb` and
 :func:`joint_pd_nb`, carry their argument types and compile at import (the first import in a
 fresh environment takes seconds, see ``benchmarks/bench_kernels.py``; later ones load the
@@ -53,12 +59,8 @@ _F2 = nt.float64[:, ::1]
 _I1 = nt.int64[::1]
 _B1 = nt.boolean[::1]
 
-# Let LLVM reassociate and fuse the dot-product and update loops so they vectorise. Results
-# move by a few ulps, far inside the 1e-12 tests; "nnan"/"ninf" stay off so NaNs propagate.
-_FASTMATH = {"reassoc", "contract", "nsz"}
 
-
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def projected_ik_nb(
     task_jac: np.ndarray,
     basis: np.ndarray,
@@ -118,7 +120,7 @@ def projected_ik_nb(
     return both[:, 0].copy(), both[:, 1].copy(), rank
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def gravity_feedforward_nb(
     basis: np.ndarray,
     motor_dofs: np.ndarray,
@@ -194,7 +196,7 @@ def gravity_feedforward_nb(
 
 
 @numba.njit((_F2, nt.int64, _F2, _F1, _F1, nt.float64, _F2, nt.boolean, _I1, _F1, _B1,
-             nt.float64, nt.int64), cache=True, fastmath=_FASTMATH)
+             nt.float64, nt.int64), cache=True)
 def wbc_solve_nb(
     ik_constraints: np.ndarray,
     n_closure: int,

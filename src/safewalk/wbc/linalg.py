@@ -13,9 +13,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-# Let LLVM reassociate and fuse the dot-product and update loops so they vectorise. Results
-# move by a few ulps, far inside the 1e-12 tests; "nnan"/"ninf" stay off so NaNs propagate.
-_FASTMATH = {"reassoc", "contract", "nsz"}
 # Hard cap on Jacobi sweeps; the controller's matrices converge in 5–8.
 _MAX_SWEEPS = 30
 # Smallest proven λ_min/λ_max of a Gram matrix that the Cholesky path of the IK accepts: its
@@ -24,7 +21,7 @@ _MAX_SWEEPS = 30
 _CHOLESKY_MIN_RATIO = 1e-7
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Dense product a b for small matrices, (p, q) @ (q, s) -> (p, s).
 
@@ -43,7 +40,7 @@ def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def rank_at(s: np.ndarray, rcond: float) -> int:
     """Number of singular values kept, #{σ_i > rcond·σ_0} for σ sorted in descending order."""
     if s.size == 0:
@@ -55,7 +52,7 @@ def rank_at(s: np.ndarray, rcond: float) -> int:
     return rank
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def _orthogonalise_rows(w: np.ndarray) -> np.ndarray:
     """One-sided (Hestenes) Jacobi: rotate the rows of w in place until they are orthogonal.
 
@@ -128,7 +125,7 @@ def _orthogonalise_rows(w: np.ndarray) -> np.ndarray:
     return rot
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def svd_compact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Compact SVD x = U diag(σ) Vᵀ by one-sided Jacobi, the layout of ``np.linalg.svd``.
 
@@ -180,7 +177,7 @@ def svd_compact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.ascontiguousarray(right.T), sigma, np.ascontiguousarray(left.T)
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def nullspace_basis_nb(jh: np.ndarray) -> np.ndarray:
     """Orthonormal basis Z of null(J_h): trailing columns of a complete Householder QR of J_hᵀ.
 
@@ -256,7 +253,7 @@ def nullspace_basis_nb(jh: np.ndarray) -> np.ndarray:
     return basis
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def nullspace_reduce_nb(basis: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """Restrict a null-space basis by extra constraint rows: Z' = Z W, W a basis of null(A Z).
 
@@ -284,7 +281,7 @@ def nullspace_reduce_nb(basis: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return matmul(basis, nullspace_basis_nb(matmul(rows[:, :n], basis)))
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def locked_nullspace_basis_nb(jh: np.ndarray, n: int) -> np.ndarray:
     """Orthonormal basis Z of null(J_h[:, :n]), locked joints taken out before the QR.
 
@@ -347,7 +344,7 @@ def locked_nullspace_basis_nb(jh: np.ndarray, n: int) -> np.ndarray:
     return basis
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def gram_cholesky(a: np.ndarray, rcond: float) -> np.ndarray | None:
     """Cholesky factor L of G = A Aᵀ when A (k, r) provably keeps every σ_i > rcond·σ_max.
 
@@ -406,7 +403,7 @@ def gram_cholesky(a: np.ndarray, rcond: float) -> np.ndarray | None:
     return g
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def cholesky_solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     """X with L Lᵀ x = b, L the lower triangle of ``factor`` (two triangular solves)."""
     k = b.shape[0]
@@ -424,7 +421,7 @@ def cholesky_solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True)
 def full_row_rank_solve(
     a: np.ndarray, e: np.ndarray, v: np.ndarray, rcond: float
 ) -> np.ndarray | None:
