@@ -12,13 +12,19 @@ import math
 from dataclasses import dataclass, field
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from safewalk.control.record import TickRecord
 from safewalk.geometry import quat_yaw, wrap_angle
 from safewalk.world.scene import Scene
-from safewalk.world.truth import box_geoms, capsule_geoms, disk_clearance, robot_box_forces
+from safewalk.world.truth import (
+    ContactForceReader,
+    box_geoms,
+    capsule_geoms,
+    disk_clearances_nb,
+)
 
 LOG_RATE_HZ = 100.0
 """Rate of the time-series log [Hz]."""
@@ -28,6 +34,65 @@ LOG_KEYS = ("t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque",
             "boxes", "probe_box", "h", "clearance", "planner", "h_planner", "filter_status",
             "slack", "priority", "dob_correction", "dob_estimate")
 """The series of ``log.npz``, one row per log tick."""
+_NAVIGATION, _PROBING = 0, 1
+"""Rows of `EpisodeMetrics.true_min_h`."""
+# Relative slack of the scalar pre-test of the goal distance: far above the few ulps by which
+# it can differ from the exact test.
+_GOAL_SLACK = 1e-9
+
+
+@numba.njit(cache=True)
+def step_metrics_nb(tau: NDArray[np.float64], max_torque: NDArray[np.float64],
+                    qpos: NDArray[np.float64], xpos: NDArray[np.float64],
+                    box_bodies: NDArray[np.intp], thresholds: NDArray[np.float64],
+                    h: NDArray[np.float64], min_h: NDArray[np.float64], row: int,
+                    goal: NDArray[np.float64]) -> float:
+    """The metrics of one simulation step that change every step, updated in place.
+
+    ``max_torque ← max(max_torque, |τ|)`` (NaN propagates, as in ``np.maximum``) and, per box
+    i, the barrier at the true pelvis ``h_i = ‖p − c_i‖² − (r_i² + ζ_i)``, p the pelvis x, y
+    (``qpos[0:2]``) and c_i the box centre (``xpos``) [m²], and its running minimum
+    ``min_h[row, i] ← min(min_h[row, i], h_i)``.
+
+    Args:
+        tau: Joint torques of the step (nu,) [N·m].
+        max_torque: Running maxima of |τ| (nu,) [N·m], updated.
+        qpos: The simulation's ``qpos``; the pelvis is its first two entries [m].
+        xpos: The simulation's ``xpos`` (nbody, 3) [m].
+        box_bodies: Body ids of the boxes (n,).
+        thresholds: r_i² + ζ_i of each box (n,) [m²].
+        h: The barrier of each box (n,) [m²], written.
+        min_h: Running minima of the barrier (2, n) [m²], row ``row`` updated.
+        row: The row to update (`_NAVIGATION` or `_PROBING`).
+        goal: Goal x, y (2,) [m].
+
+    Returns:
+        The squared pelvis-to-goal distance ‖p − goal‖² [m²].
+
+    Raises:
+        ValueError: Mismatched shapes or a body id outside ``xpos``.
+    """
+    n = box_bodies.shape[0]
+    if (max_torque.shape != tau.shape or thresholds.shape[0] != n or h.shape[0] != n
+            or min_h.shape[1] != n
+            or not 0 <= row < min_h.shape[0] or goal.shape[0] != 2 or qpos.shape[0] < 2
+            or xpos.shape[1] != 3):
+        raise ValueError("step_metrics_nb: mismatched shapes")
+    for i in range(tau.shape[0]):
+        magnitude = abs(tau[i])
+        if magnitude > max_torque[i] or magnitude != magnitude:
+            max_torque[i] = magnitude
+    x, y = qpos[0], qpos[1]
+    for i in range(n):
+        body = box_bodies[i]
+        if not 0 <= body < xpos.shape[0]:
+            raise ValueError("step_metrics_nb: box body outside xpos")
+        dx, dy = x - xpos[body, 0], y - xpos[body, 1]
+        h[i] = (dx * dx + dy * dy) - thresholds[i]
+        if h[i] < min_h[row, i]:
+            min_h[row, i] = h[i]
+    dx, dy = x - goal[0], y - goal[1]
+    return dx * dx + dy * dy
 
 
 @dataclass
@@ -37,7 +102,8 @@ class EpisodeMetrics:
     Per box name: ``min_h`` (barrier at the true pelvis after probing), ``min_h_probing``
     (during probing, when touching the boxes is the point), ``min_h_planner`` (at the safety
     planner's state), ``min_clearance`` and ``min_clearance_probing`` (the robot's true gap to
-    each box's circumscribed cylinder).
+    each box's circumscribed cylinder). The first two are kept per box in ``true_min_h``
+    (rows `_NAVIGATION`, `_PROBING`), which `step_metrics_nb` updates every simulation step.
     """
 
     nu: int
@@ -49,8 +115,7 @@ class EpisodeMetrics:
     yaw_errors: list[float] = field(default_factory=list)
     step_lengths_x: list[float] = field(default_factory=list)
     footsteps: list[tuple[float, float, float, float]] = field(default_factory=list)
-    min_h: dict[str, float] = field(init=False)
-    min_h_probing: dict[str, float] = field(init=False)
+    true_min_h: NDArray[np.float64] = field(init=False)
     min_h_planner: dict[str, float] = field(init=False)
     min_clearance: dict[str, float] = field(init=False)
     min_clearance_probing: dict[str, float] = field(init=False)
@@ -62,13 +127,28 @@ class EpisodeMetrics:
 
     def __post_init__(self) -> None:
         self.max_torque = np.zeros(self.nu)
-        for key in ("min_h", "min_h_probing", "min_h_planner", "min_clearance",
-                    "min_clearance_probing"):
+        self.true_min_h = np.full((2, len(self.box_names)), math.inf)
+        for key in ("min_h_planner", "min_clearance", "min_clearance_probing"):
             setattr(self, key, dict.fromkeys(self.box_names, math.inf))
+
+    @property
+    def min_h(self) -> dict[str, float]:
+        """Smallest barrier at the true pelvis after probing, per box [m²]."""
+        return dict(zip(self.box_names, self.true_min_h[_NAVIGATION].tolist(), strict=True))
+
+    @property
+    def min_h_probing(self) -> dict[str, float]:
+        """Smallest barrier at the true pelvis during probing, per box [m²]."""
+        return dict(zip(self.box_names, self.true_min_h[_PROBING].tolist(), strict=True))
 
 
 class EpisodeAccount:
     """Accumulates the metrics, the force samples and the log of one episode.
+
+    :meth:`update` runs after every simulation step, while the controller's record changes
+    only on its control ticks: what follows from the record alone (footsteps, observer
+    maxima, the safety planner's record, force samples) is done once per record, and the
+    true per-step part (torques, goal, barrier at the true pelvis) by one compiled kernel.
 
     Args:
         scene: The episode's scene.
@@ -98,9 +178,20 @@ class EpisodeAccount:
         self.force_samples: list[tuple] = []
         self.log: dict[str, list] = {key: [] for key in LOG_KEYS}
         self._capsules = capsule_geoms(model, layout.robot_geoms)
-        self._robot_geoms = layout.robot_geoms.tolist()
-        self._box_geoms = box_geoms(model, scene.box_bodies)
+        self._box_forces = ContactForceReader(model, layout.robot_geoms,
+                                              box_geoms(model, scene.box_bodies))
+        # MjData's arrays keep their buffers for the life of the data: one view each suffices.
+        self._qpos, self._xpos = data.qpos, data.xpos
+        self._box_bodies = np.array(scene.box_bodies, dtype=np.intp)
+        self._thresholds = np.array(barrier_thresholds, dtype=float)
+        self._box_radii = np.array(box_radii, dtype=float)
+        self._box_heights = np.array(box_heights, dtype=float)
+        self._h = np.zeros(len(scene.box_bodies))  # barrier of each box at this step [m²]
+        self._goal = np.array(goal, dtype=float)
+        # Squared distance beyond which the goal is surely not within the tolerance.
+        self._near_goal_sq = (goal_tolerance * (1.0 + _GOAL_SLACK)) ** 2
         self._record: TickRecord | None = None
+        self._min_h_row = _NAVIGATION
         self._plan = None
         self._step_count = 0
 
@@ -115,16 +206,29 @@ class EpisodeAccount:
             saturated: Whether a motor command was clipped in the step.
             push: External force on the pelvis in the step, world (3,) [N].
         """
-        d, metrics, scene = self.data, self.metrics, self.scene
+        metrics = self.metrics
         metrics.ticks += 1
         metrics.saturated_ticks += saturated
-        np.maximum(metrics.max_torque, np.abs(tau), out=metrics.max_torque)
-        pelvis_xy = d.qpos[0:2]
-        if metrics.reached_time is None and np.linalg.norm(pelvis_xy - self.goal) <= (
-                self.goal_tolerance):
-            metrics.reached_time = float(d.time)
-        new_tick = record is not self._record
-        self._record = record
+        if record is not self._record:
+            self._record = record
+            self._new_record(record)
+        goal_sq = step_metrics_nb(tau, metrics.max_torque, self._qpos, self._xpos,
+                                  self._box_bodies, self._thresholds, self._h,
+                                  metrics.true_min_h, self._min_h_row, self._goal)
+        # The scalar d² only rules out the steps far from the goal; the test itself is the
+        # norm's (a BLAS dot product, rounded differently), so the time matches it exactly.
+        if (metrics.reached_time is None and goal_sq <= self._near_goal_sq
+                and np.linalg.norm(self._qpos[0:2] - self.goal) <= self.goal_tolerance):
+            metrics.reached_time = float(self.data.time)
+        if tick % self.log_every == 0:
+            self._log(record, tau, push, record.probing)
+
+    def _new_record(self, record: TickRecord) -> None:
+        """What changes with the controller's record only: called once per new record."""
+        d, metrics, scene = self.data, self.metrics, self.scene
+        # Probing touches the boxes on purpose: its barrier values are kept apart from those
+        # of the navigation phase, which the safety filter is responsible for.
+        self._min_h_row = _PROBING if record.probing else _NAVIGATION
         observed = record.dob_estimate is not None
         if observed and record.step is not None:
             np.maximum(metrics.max_dob_correction, np.abs(record.step.correction),
@@ -138,15 +242,6 @@ class EpisodeAccount:
             if observed:
                 np.maximum(metrics.max_dob_estimate, np.abs(record.dob_estimate),
                            out=metrics.max_dob_estimate)
-        # Probing touches the boxes on purpose: its barrier values are kept apart from those
-        # of the navigation phase, which the safety filter is responsible for.
-        probing = record.probing
-        min_h = metrics.min_h_probing if probing else metrics.min_h
-        for name, body, threshold in zip(scene.box_names, scene.box_bodies,
-                                         self.barrier_thresholds, strict=True):
-            # The barrier at the true pelvis and the box's true centre [m²].
-            h = float(np.sum((pelvis_xy - d.xpos[body][:2]) ** 2) - threshold)
-            min_h[name] = min(min_h[name], h)
         plan = record.command.safety
         if plan is not None and plan is not self._plan:
             self._plan = plan
@@ -158,17 +253,15 @@ class EpisodeAccount:
                 metrics.first_fallback_s = float(d.time)
             metrics.max_slack = max(metrics.max_slack, *plan.result.slack, 0.0)
         interaction = record.interaction
-        if new_tick and interaction is not None and interaction.in_contact.any():
+        if interaction is not None and interaction.in_contact.any():
             # Ground truth for the force estimate (metrics only): MuJoCo's contact forces of
             # the robot on the box in contact, read after the completed step.
-            true = robot_box_forces(scene.model, d, self._robot_geoms, self._box_geoms)
             box = int(np.argmax(interaction.in_contact))
-            self.force_samples.append((box, true[box].copy(), interaction.force_cm.copy(),
+            self.force_samples.append((box, self._box_forces(d)[box],
+                                       interaction.force_cm.copy(),
                                        interaction.force_imp.copy(),
                                        interaction.force_paper.copy(),
                                        interaction.force_id.copy()))
-        if tick % self.log_every == 0:
-            self._log(record, tau, push, probing)
 
     def _log(self, record: TickRecord, tau: NDArray[np.float64], push: NDArray[np.float64],
              probing: bool) -> None:
@@ -183,19 +276,19 @@ class EpisodeAccount:
         log["desired_velocity"].append(record.command.velocity.copy())
         log["torque"].append(tau.copy())
         log["push"].append(push.copy())
-        log["boxes"].append(np.array([d.xpos[b] for b in scene.box_bodies]).reshape(-1))
+        boxes = self._xpos[self._box_bodies]
+        log["boxes"].append(boxes.reshape(-1))
         probe = record.command.probe
         log["probe_box"].append(-1 if probe is None or probe.box is None else probe.box)
-        boxes_xy = np.array([d.xpos[b][:2] for b in scene.box_bodies]).reshape(-1, 2)
-        clearance = [disk_clearance(scene.model, d, self._capsules, boxes_xy[i],
-                                    self.box_radii[i], self.box_heights[i])
-                     for i in range(len(boxes_xy))]
-        log["clearance"].append(np.asarray(clearance))
+        boxes_xy = boxes[:, :2]
+        clearance = disk_clearances_nb(d.geom_xpos, d.geom_xmat, scene.model.geom_size,
+                                       self._capsules, boxes_xy, self._box_radii,
+                                       self._box_heights)
+        log["clearance"].append(clearance)
         worst = metrics.min_clearance_probing if probing else metrics.min_clearance
-        for name, c in zip(scene.box_names, clearance, strict=True):
+        for name, c in zip(scene.box_names, clearance.tolist(), strict=True):
             worst[name] = min(worst[name], c)
-        log["h"].append(np.sum((boxes_xy - d.qpos[0:2]) ** 2, axis=1)
-                        - np.asarray(self.barrier_thresholds))
+        log["h"].append(self._h.copy())
         n_box = len(scene.box_bodies)
         plan = record.command.safety
         if plan is None:

@@ -31,18 +31,21 @@ less ρ and the cylinder's radius.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "ContactForceReader",
     "box_geoms",
     "capsule_geoms",
-    "capsule_segments",
     "contact_forces_on",
     "disk_clearance",
+    "disk_clearances_nb",
     "robot_box_forces",
 ]
 
@@ -72,14 +75,6 @@ def box_geoms(model: mujoco.MjModel, box_bodies: Sequence[int]) -> NDArray[np.in
     return np.array(geoms, dtype=np.intp)
 
 
-def _active_contacts(data: mujoco.MjData) -> NDArray[np.intp]:
-    """Indices of the contacts that take part in the constraint solve (``efc_address ≥ 0``).
-
-    Excluded contacts (and contacts inside a margin gap) have no constraint rows and no force.
-    """
-    return np.flatnonzero(data.contact.efc_address[: data.ncon] >= 0)
-
-
 def _membership(
     model: mujoco.MjModel, geoms: Sequence[int] | NDArray[np.integer]
 ) -> NDArray[np.bool_]:
@@ -87,6 +82,127 @@ def _membership(
     mask = np.zeros(model.ngeom, dtype=bool)
     mask[np.asarray(geoms, dtype=np.intp)] = True
     return mask
+
+
+@numba.njit(cache=True)
+def _contact_signs_nb(
+    geom1: NDArray[np.int32],
+    geom2: NDArray[np.int32],
+    efc_address: NDArray[np.int32],
+    is_source: NDArray[np.bool_],
+    targets: NDArray[np.intp],
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The active contacts between a source and a target, and their sign per target.
+
+    Args:
+        geom1: ``geom1`` of each contact (ncon,).
+        geom2: ``geom2`` of each contact (ncon,).
+        efc_address: First constraint row of each contact (ncon,); < 0 for an excluded one.
+        is_source: ``(ngeom,)`` mask of the source geoms.
+        targets: Target geom ids (t,).
+
+    Returns:
+        ``(used, sign)``: the indices (k,) of the contacts, in contact order, with
+        ``efc_address ≥ 0`` that join a source to some target, and ``sign`` (t, k):
+        ``s_jc = [target j is geom2 and geom1 a source] − [target j is geom1 and geom2 a
+        source]``.
+
+    Raises:
+        ValueError: Mismatched lengths or a geom id outside ``is_source``.
+    """
+    n = geom1.shape[0]
+    if geom2.shape[0] != n or efc_address.shape[0] != n:
+        raise ValueError("geom1, geom2 and efc_address must have one entry per contact")
+    n_geom = is_source.shape[0]
+    used = np.empty(n, np.intp)
+    sign = np.zeros((targets.shape[0], n))
+    k = 0
+    for i in range(n):
+        g1, g2 = geom1[i], geom2[i]
+        if not (0 <= g1 < n_geom and 0 <= g2 < n_geom):
+            raise ValueError("contact geom id outside the model")
+        if efc_address[i] < 0:
+            continue
+        hit = False
+        for j in range(targets.shape[0]):
+            s = 0.0
+            if g2 == targets[j] and is_source[g1]:
+                s += 1.0
+                hit = True
+            if g1 == targets[j] and is_source[g2]:
+                s -= 1.0
+                hit = True
+            sign[j, k] = s
+        if hit:
+            used[k] = i
+            k += 1
+    return used[:k].copy(), np.ascontiguousarray(sign[:, :k])
+
+
+@numba.njit(cache=True)
+def _world_forces_nb(
+    frame: NDArray[np.float64], used: NDArray[np.intp], local: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Each used contact's force in the world frame, ``frame_cᵀ f_c[:3]`` (k, 3) [N].
+
+    Args:
+        frame: Contact frames (ncon, 9), rows ``n, t1, t2`` in world coordinates.
+        used: Contact indices (k,).
+        local: ``mj_contactForce`` of each used contact (k, 6), contact frame.
+
+    Raises:
+        ValueError: Mismatched shapes.
+    """
+    k = used.shape[0]
+    if local.shape[0] != k or local.shape[1] < 3 or frame.shape[1] != 9:
+        raise ValueError("frame must be (ncon, 9) and local (k, >=3) for k used contacts")
+    world = np.empty((k, 3))
+    for c in range(k):
+        i = used[c]
+        for m in range(3):
+            world[c, m] = (frame[i, m] * local[c, 0] + frame[i, 3 + m] * local[c, 1]
+                           + frame[i, 6 + m] * local[c, 2])
+    return world
+
+
+class ContactForceReader:
+    """Total contact force a fixed set of source geoms exerts on each of some target geoms.
+
+    ``F_j = Σ_i s_ij frameᵢᵀ f_c,i[:3]`` over the active contacts ``i`` between a source and
+    target ``j``, with ``s_ij = +1`` when the target is ``geom2`` of the contact and ``−1`` when
+    it is ``geom1``. A contact between two targets that are also both sources counts for both.
+    The geom look-up tables are built once, so a reading costs one pass over the contact list
+    and one ``mj_contactForce`` per contact that counts.
+
+    Args:
+        model: Compiled model.
+        sources: Geom ids exerting the force.
+        targets: Geom ids receiving it.
+    """
+
+    def __init__(self, model: mujoco.MjModel, sources: Sequence[int] | NDArray[np.integer],
+                 targets: Sequence[int] | NDArray[np.integer]) -> None:
+        self.model = model
+        self._is_source = _membership(model, sources)
+        self._targets = np.array(targets, dtype=np.intp).reshape(-1)
+
+    def __call__(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """The forces now: ``data`` after a completed step or forward pass.
+
+        Returns:
+            ``(len(targets), 3)`` forces [N], world frame, acting ON each target.
+        """
+        if data.ncon == 0 or self._targets.size == 0:
+            return np.zeros((self._targets.size, 3))
+        contact = data.contact
+        used, sign = _contact_signs_nb(contact.geom1, contact.geom2, contact.efc_address,
+                                       self._is_source, self._targets)
+        local = np.zeros((used.size, 6))
+        for k, i in enumerate(used.tolist()):
+            mujoco.mj_contactForce(self.model, data, i, local[k])
+        # The signed sum over the contacts is a BLAS product on purpose: a plain loop sums in
+        # another order than BLAS once several contacts count, and would move the last bits.
+        return sign @ _world_forces_nb(contact.frame, used, local)
 
 
 def contact_forces_on(
@@ -97,9 +213,8 @@ def contact_forces_on(
 ) -> NDArray[np.float64]:
     """Total contact force that any of the ``sources`` geoms exerts on each ``targets`` geom.
 
-    ``F_j = Σ_i s_ij frameᵢᵀ f_c,i[:3]`` over the active contacts ``i`` between a source and
-    target ``j``, with ``s_ij = +1`` when the target is ``geom2`` of the contact and ``−1`` when
-    it is ``geom1``. A contact between two targets that are also both sources counts for both.
+    A one-off :class:`ContactForceReader` (see there for the sum); build one to read the same
+    geoms repeatedly.
 
     Args:
         model: Compiled model.
@@ -110,28 +225,7 @@ def contact_forces_on(
     Returns:
         ``(len(targets), 3)`` forces [N], world frame, acting ON each target.
     """
-    targets = np.asarray(targets, dtype=np.intp)
-    sources = np.asarray(sources, dtype=np.intp)
-    out = np.zeros((len(targets), 3))
-    active = _active_contacts(data)
-    if active.size == 0 or targets.size == 0:
-        return out
-    geom1 = data.contact.geom1[active]
-    geom2 = data.contact.geom2[active]
-    is_source = _membership(model, sources)
-    # Row j of each mask says whether target j is geom2 (resp. geom1) of the contact.
-    on2 = (geom2[None, :] == targets[:, None]) & is_source[geom1][None, :]
-    on1 = (geom1[None, :] == targets[:, None]) & is_source[geom2][None, :]
-    used = np.flatnonzero(on1.any(axis=0) | on2.any(axis=0))
-    if used.size == 0:
-        return out
-    frames = data.contact.frame[active[used]].reshape(-1, 3, 3)
-    local = np.zeros((used.size, 6))
-    for k, i in enumerate(active[used]):
-        mujoco.mj_contactForce(model, data, int(i), local[k])
-    world = np.einsum("kij,ki->kj", frames, local[:, :3])  # frameᵀ f per contact
-    sign = on2[:, used].astype(float) - on1[:, used].astype(float)
-    return sign @ world
+    return ContactForceReader(model, sources, targets)(data)
 
 
 def robot_box_forces(
@@ -164,19 +258,81 @@ def capsule_geoms(model: mujoco.MjModel, geoms: Sequence[int]) -> NDArray[np.int
     return np.array(out, dtype=np.intp)
 
 
-def capsule_segments(model: mujoco.MjModel, data: mujoco.MjData,
-                     geoms: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                       NDArray[np.float64]]:
-    """World end points and radii of capsule geoms.
+@numba.njit(cache=True)
+def disk_clearances_nb(geom_xpos: NDArray[np.float64], geom_xmat: NDArray[np.float64],
+                       geom_size: NDArray[np.float64], capsules: NDArray[np.intp],
+                       centres: NDArray[np.float64], radii: NDArray[np.float64],
+                       heights: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Horizontal gap between capsule geoms and each of several vertical disks (cylinders) [m].
+
+    A capsule of radius ρ and half-length ℓ is the segment [a, b] = c ∓ ℓ e_z (centre c, e_z
+    its local z axis, the third column of its rotation) grown by ρ. Against a cylinder of
+    radius r about the vertical axis through ``centre`` up to height H only the part with
+    z ≤ H + ρ can touch: the segment is clipped there (its high end moved down to the
+    crossing), and the gap is the horizontal distance from the axis to the clipped segment,
+    less ρ and r. The gap to a disk is the smallest over the capsules, +inf when none reaches
+    that low; a negative gap means a capsule reaches into the cylinder.
+
+    Args:
+        geom_xpos: ``data.geom_xpos`` (ngeom, 3) [m].
+        geom_xmat: ``data.geom_xmat`` (ngeom, 9).
+        geom_size: ``model.geom_size`` (ngeom, 3): a capsule's ρ and ℓ first [m].
+        capsules: Capsule geom ids (c,) (:func:`capsule_geoms`).
+        centres: Cylinder axes x, y (n, 2) [m].
+        radii: Cylinder radii r (n,) [m].
+        heights: Cylinder heights H (n,) [m].
 
     Returns:
-        ``(a, b, radius)``: end points (n, 3) [m] and radii (n,) [m]; a capsule's segment runs
-        along its local z axis over ± its half-length.
+        ``(n,)`` gaps [m].
+
+    Raises:
+        ValueError: Mismatched shapes or a geom id outside the geom arrays.
     """
-    centres = data.geom_xpos[geoms]
-    axes = data.geom_xmat[geoms].reshape(-1, 3, 3)[:, :, 2]
-    half = model.geom_size[geoms, 1][:, None]
-    return centres - half * axes, centres + half * axes, model.geom_size[geoms, 0].copy()
+    n = centres.shape[0]
+    n_geom = geom_xpos.shape[0]
+    if (centres.shape[1] != 2 or radii.shape[0] != n or heights.shape[0] != n
+            or geom_xmat.shape != (n_geom, 9) or geom_size.shape[0] != n_geom
+            or geom_xpos.shape[1] != 3 or geom_size.shape[1] < 2):
+        raise ValueError("disk_clearances_nb: mismatched shapes")
+    gaps = np.full(n, np.inf)
+    for g in capsules:
+        if not 0 <= g < n_geom:
+            raise ValueError("disk_clearances_nb: capsule geom id outside the model")
+    for j in range(n):
+        cx, cy = centres[j, 0], centres[j, 1]
+        best = np.inf
+        for g in capsules:
+            rho, half = geom_size[g, 0], geom_size[g, 1]
+            ax, ay, az = geom_xmat[g, 2] * half, geom_xmat[g, 5] * half, geom_xmat[g, 8] * half
+            px, py, za = geom_xpos[g, 0] - ax, geom_xpos[g, 1] - ay, geom_xpos[g, 2] - az
+            qx, qy, zb = geom_xpos[g, 0] + ax, geom_xpos[g, 1] + ay, geom_xpos[g, 2] + az
+            top = heights[j] + rho
+            # min(za, zb) ≤ top, a NaN end excluding the capsule as np.minimum would.
+            if za != za or zb != zb or not (za <= top or zb <= top):
+                continue
+            dz = za - zb if abs(za - zb) > 1e-12 else 1.0
+            if za > top:
+                frac = (za - top) / dz
+                px, py = px + (qx - px) * frac, py + (qy - py) * frac
+            elif zb > top:
+                frac = (zb - top) / -dz
+                qx, qy = qx + (px - qx) * frac, qy + (py - qy) * frac
+            # Closest point of the horizontal segment [p, q] to the axis.
+            dx, dy = qx - px, qy - py
+            length_sq = dx * dx + dy * dy
+            s = ((cx - px) * dx + (cy - py) * dy) / (length_sq if length_sq > 1e-12 else 1.0)
+            if s < 0.0:
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+            gap = math.hypot(px + s * dx - cx, py + s * dy - cy) - rho - radii[j]
+            if gap != gap:  # NaN wins, as in ndarray.min
+                best = gap
+                break
+            if gap < best:
+                best = gap
+        gaps[j] = best
+    return gaps
 
 
 def disk_clearance(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np.intp],
@@ -184,7 +340,8 @@ def disk_clearance(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np
     """Horizontal gap between the robot's low geometry and a vertical disk (cylinder) [m].
 
     The cylinder of ``radius`` about ``centre_xy`` up to ``height`` circumscribes a box; a
-    negative value means some capsule reaches into it (it may touch the box).
+    negative value means some capsule reaches into it (it may touch the box). One disk of
+    :func:`disk_clearances_nb`, which has the geometry.
 
     Args:
         model: Compiled model.
@@ -198,23 +355,8 @@ def disk_clearance(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np
         min over capsules of (horizontal distance from the axis to the part of the segment
         with z ≤ height + ρ) − ρ − r [m]; +inf when no geometry is that low.
     """
-    a, b, rho = capsule_segments(model, data, geoms)
-    top = height + rho
-    za, zb = a[:, 2], b[:, 2]
-    low = np.minimum(za, zb) <= top
-    if not np.any(low):
-        return float("inf")
-    a, b, za, zb, rho, top = a[low], b[low], za[low], zb[low], rho[low], top[low]
-    # Clip each segment to z <= top: move the high end down to the crossing.
-    dz = np.where(np.abs(za - zb) > 1e-12, za - zb, 1.0)
-    a_c = np.where((za > top)[:, None], a + (b - a) * ((za - top) / dz)[:, None], a)
-    b_c = np.where((zb > top)[:, None], b + (a - b) * ((zb - top) / -dz)[:, None], b)
-    # Horizontal point-to-segment distance from the axis.
-    p, q = a_c[:, :2], b_c[:, :2]
-    d = q - p
-    length_sq = np.einsum("ij,ij->i", d, d)
-    s = np.clip(np.einsum("ij,ij->i", np.asarray(centre_xy)[None, :2] - p, d)
-                / np.where(length_sq > 1e-12, length_sq, 1.0), 0.0, 1.0)
-    closest = p + s[:, None] * d
-    gap = np.hypot(closest[:, 0] - centre_xy[0], closest[:, 1] - centre_xy[1]) - rho - radius
-    return float(gap.min())
+    centre = np.array(centre_xy, dtype=float)[:2].reshape(1, 2)
+    return float(disk_clearances_nb(data.geom_xpos, data.geom_xmat, model.geom_size,
+                                    np.asarray(geoms, dtype=np.intp), centre,
+                                    np.array([radius], dtype=float),
+                                    np.array([height], dtype=float))[0])
