@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from safewalk.scenario import Perception
-from safewalk.world.perception import BoxObserver
+from safewalk.world.perception import BoxObserver, BoxPerception
 from safewalk.world.scene import BoxSpec, build_scene
 
 
@@ -169,3 +169,39 @@ def test_rejects_a_body_without_free_joint(scene):
         BoxObserver(scene.model, [foot], Perception(), np.random.default_rng(0))
     with pytest.raises(ValueError, match="not a free body"):
         BoxObserver(scene.model, [0], Perception(), np.random.default_rng(0))
+
+
+def test_a_quaternion_off_unit_length_is_normalised_first(scene):
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    qa = [model.jnt_qposadr[model.body_jntadr[b]] for b in scene.box_bodies]
+    yaw = 0.4
+    data.qpos[qa[0] + 3:qa[0] + 7] = 3.0 * np.array([math.cos(yaw / 2), 0.0, 0.0,
+                                                     math.sin(yaw / 2)])
+    data.qpos[qa[1] + 3:qa[1] + 7] = 0.0  # degenerate: read as no rotation, as MuJoCo does
+    body_rate = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3])
+    data.qvel[model.jnt_dofadr[model.body_jntadr[scene.box_bodies[0]]]:][:6] = body_rate
+    obs = BoxObserver(model, scene.box_bodies, Perception(), np.random.default_rng(0)).observe(data)
+    np.testing.assert_allclose(obs.yaw, [yaw, 0.0], atol=1e-12)
+    rotated = np.zeros(3)
+    mujoco.mju_rotVecQuat(rotated, body_rate[3:], data.qpos[qa[0] + 3:qa[0] + 7] / 3.0)
+    np.testing.assert_allclose(obs.angular_velocity[0], rotated, atol=1e-12)
+
+
+def test_perceived_half_depths_turn_with_the_box(scene):
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    sizes = [(0.3, 0.3), (0.4, 0.2)]
+    observer = BoxObserver(model, scene.box_bodies, Perception(), np.random.default_rng(0))
+    # Box b is turned by 0.7 rad: along the heading 0.7 its edges line up with the heading.
+    along = BoxPerception(observer, sizes, heading=0.7)(data)
+    np.testing.assert_allclose(along.half_depths[1], 0.2, atol=1e-12)
+    np.testing.assert_allclose(along.half_sizes, 0.5 * np.array(sizes))
+    across = BoxPerception(observer, sizes, heading=0.7 + math.pi / 2)(data)
+    np.testing.assert_allclose(across.half_depths[1], 0.1, atol=1e-12)
+    # Box a (yaw 0) seen along 45°: half the diagonal projection, (a + b)/(2√2).
+    diagonal = BoxPerception(observer, sizes, heading=math.pi / 4)(data)
+    np.testing.assert_allclose(diagonal.half_depths[0], 0.6 / (2 * math.sqrt(2)), atol=1e-12)
+    np.testing.assert_allclose(diagonal.positions[:, :2], [[3.0, 0.0], [3.0, 1.0]], atol=1e-12)

@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -30,9 +31,122 @@ from safewalk.scenario import Perception
 __all__ = ["BoxObservation", "BoxObserver", "BoxPerception"]
 
 
-@dataclass(frozen=True)
-class BoxObservation:
+@numba.njit(cache=True)
+def box_states_nb(qpos: NDArray[np.float64], qvel: NDArray[np.float64],
+                  qpos_adr: NDArray[np.intp], dof_adr: NDArray[np.intp],
+                  normals: NDArray[np.float64],
+                  sigma: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Every box's noisy position and velocity, its spin, and the two arguments of its yaw.
+
+    Per box i, with free-joint ``qpos = [p, q]`` and ``qvel = [v, ω_b]`` and the noise
+    ``ε_ik = normals[i, k] σ_k`` on the channels (x, y, vx, vy, yaw): the position p + (ε_0,
+    ε_1, 0), the velocity v + (ε_2, ε_3, 0), the world angular velocity ω = R(q̂) ω_b, and
+    the yaw arguments ``2(wz + xy)`` and ``1 − 2(y² + z²)`` of the quaternion q̂ = q/‖q‖
+    normalised as ``mju_normalize4`` does (left alone within 1e-15 of unit length, ``(1, 0, 0,
+    0)`` below 1e-15). The yaw itself is left to ``np.arctan2``, whose vectorised float64 loop
+    rounds differently from the C library's ``atan2``.
+
+    Args:
+        qpos: The simulation's ``qpos``.
+        qvel: The simulation's ``qvel``.
+        qpos_adr: First ``qpos`` entry of each box's free joint (n,).
+        dof_adr: First ``qvel`` entry of each box's free joint (n,).
+        normals: Standard normal draws (n, 5).
+        sigma: Standard deviation of each channel (5,).
+
+    Returns:
+        ``(states, yaw_args)``: ``states`` (3, n, 3) holds the positions [m], the velocities
+        [m/s] and the angular velocities [rad/s], world frame; ``yaw_args`` (2, n) the
+        numerator and denominator of each box's yaw.
+
+    Raises:
+        ValueError: Mismatched shapes or an address outside ``qpos`` or ``qvel``.
+    """
+    n = qpos_adr.shape[0]
+    if dof_adr.shape[0] != n or normals.shape != (n, 5) or sigma.shape[0] != 5:
+        raise ValueError("box_states_nb: mismatched shapes")
+    states = np.zeros((3, n, 3))
+    yaw_args = np.empty((2, n))
+    for i in range(n):
+        a, b = qpos_adr[i], dof_adr[i]
+        if not (0 <= a and a + 7 <= qpos.shape[0] and 0 <= b and b + 6 <= qvel.shape[0]):
+            raise ValueError("box_states_nb: free-joint address outside qpos or qvel")
+        for k in range(3):
+            states[0, i, k] = qpos[a + k]
+            states[1, i, k] = qvel[b + k]
+        for k in range(2):
+            states[0, i, k] += normals[i, k] * sigma[k]
+            states[1, i, k] += normals[i, 2 + k] * sigma[2 + k]
+        w, x, y, z = qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]
+        norm = math.sqrt((w * w + x * x) + (y * y + z * z))
+        if norm < 1e-15:
+            w, x, y, z = 1.0, 0.0, 0.0, 0.0
+        elif abs(norm - 1.0) > 1e-15:
+            inverse = 1.0 / norm
+            w, x, y, z = w * inverse, x * inverse, y * inverse, z * inverse
+        # ω = ω_b + 2 w (u × ω_b) + 2 u × (u × ω_b), u = (x, y, z): the rotation by q̂.
+        ox, oy, oz = qvel[b + 3], qvel[b + 4], qvel[b + 5]
+        cx, cy, cz = y * oz - z * oy, z * ox - x * oz, x * oy - y * ox
+        states[2, i, 0] = ox + 2.0 * (w * cx + y * cz - z * cy)
+        states[2, i, 1] = oy + 2.0 * (w * cy + z * cx - x * cz)
+        states[2, i, 2] = oz + 2.0 * (w * cz + x * cy - y * cx)
+        yaw_args[0, i] = 2.0 * (w * z + x * y)
+        yaw_args[1, i] = 1.0 - 2.0 * (y * y + z * z)
+    return states, yaw_args
+
+
+@numba.njit(cache=True)
+def noisy_yaw_nb(yaw: NDArray[np.float64], normals: NDArray[np.float64],
+                 sigma: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The yaw plus its noise ``normals[:, 4] σ_4``, wrapped to [−π, π) after the noise [rad].
+
+    Args:
+        yaw: Yaw of each box (n,) [rad].
+        normals: The standard normal draws of :func:`box_states_nb` (n, 5).
+        sigma: Standard deviation of each channel (5,).
+
+    Raises:
+        ValueError: Mismatched shapes.
+    """
+    n = yaw.shape[0]
+    if normals.shape != (n, 5) or sigma.shape[0] != 5:
+        raise ValueError("noisy_yaw_nb: mismatched shapes")
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = (yaw[i] + normals[i, 4] * sigma[4] + math.pi) % (2.0 * math.pi) - math.pi
+    return out
+
+
+@numba.njit(cache=True)
+def half_depths_nb(yaw: NDArray[np.float64], heading: float,
+                   sizes: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Half extent of each box footprint along the heading [m].
+
+    A footprint of edges (a, b) turned by ψ − heading = θ spans ``(|cos θ| a + |sin θ| b)``
+    along the heading.
+
+    Args:
+        yaw: Yaw of each box (n,) [rad].
+        heading: The heading [rad].
+        sizes: Footprint edge lengths (n, 2) [m].
+
+    Raises:
+        ValueError: Mismatched shapes.
+    """
+    n = yaw.shape[0]
+    if sizes.shape != (n, 2):
+        raise ValueError("half_depths_nb: mismatched shapes")
+    out = np.empty(n)
+    for i in range(n):
+        rel = yaw[i] - heading
+        out[i] = 0.5 * (abs(math.cos(rel)) * sizes[i, 0] + abs(math.sin(rel)) * sizes[i, 1])
+    return out
+
+
+class BoxObservation(NamedTuple):
     """What the controller knows about all boxes at one instant (arrays are read-only).
+
+    A named tuple: cheap to build at every control tick.
 
     Attributes:
         position: ``(n, 3)`` box centres [m], world frame.
@@ -90,12 +204,8 @@ class BoxObserver:
                 raise ValueError(f"body {body} ({model.body(body).name!r}) is not a free body")
             qpos_adr.append(int(model.jnt_qposadr[joint]))
             dof_adr.append(int(model.jnt_dofadr[joint]))
-        qpos_adr_arr = np.array(qpos_adr, dtype=np.intp).reshape(-1, 1)
-        dof_adr_arr = np.array(dof_adr, dtype=np.intp).reshape(-1, 1)
-        self._pos_idx = qpos_adr_arr + np.arange(3)
-        self._quat_idx = qpos_adr_arr + np.arange(3, 7)
-        self._lin_idx = dof_adr_arr + np.arange(3)
-        self._ang_idx = dof_adr_arr + np.arange(3, 6)
+        self._qpos_adr = np.array(qpos_adr, dtype=np.intp)
+        self._dof_adr = np.array(dof_adr, dtype=np.intp)
         self._n = len(box_bodies)
         # σ for the 5 noisy channels per box: x, y, vx, vy, yaw.
         self._sigma = np.array([noise.position_noise_m, noise.position_noise_m,
@@ -112,27 +222,14 @@ class BoxObserver:
         Returns:
             The observation; its arrays are fresh copies, read-only.
         """
-        position = data.qpos[self._pos_idx]
-        quat = data.qpos[self._quat_idx]
-        body_rate = data.qvel[self._ang_idx]
-        angular = np.empty((self._n, 3))
-        # ω = R(q) ω_b per box: MuJoCo's own C routines beat numpy's per-call overhead for the
-        # handful of boxes in a scene.
-        for i in range(self._n):
-            mujoco.mju_normalize4(quat[i])
-            mujoco.mju_rotVecQuat(angular[i], body_rate[i], quat[i])
-        w, x, y, z = quat.T
-        yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        linear = data.qvel[self._lin_idx]
-
-        eps = self._rng.standard_normal((self._n, 5)) * self._sigma
-        position[:, :2] += eps[:, 0:2]
-        linear[:, :2] += eps[:, 2:4]
-        # Wrap after the noise so the yaw stays in [-π, π) whatever its σ.
-        yaw = np.mod(yaw + eps[:, 4] + math.pi, 2.0 * math.pi) - math.pi
-
-        for arr in (position, yaw, linear, angular):
-            arr.flags.writeable = False
+        normals = self._rng.standard_normal((self._n, 5))
+        states, yaw_args = box_states_nb(data.qpos, data.qvel, self._qpos_adr, self._dof_adr,
+                                         normals, self._sigma)
+        yaw = noisy_yaw_nb(np.arctan2(yaw_args[0], yaw_args[1]), normals, self._sigma)
+        # Views of a read-only array are read-only: one flag for the three (n, 3) arrays.
+        states.flags.writeable = False
+        yaw.flags.writeable = False
+        position, linear, angular = states
         return BoxObservation(position, yaw, linear, angular, float(data.time))
 
 
@@ -150,15 +247,12 @@ class BoxPerception:
 
     def __init__(self, observer: BoxObserver, sizes: ArrayLike, heading: float) -> None:
         self._observer = observer
-        self._half_sizes = 0.5 * np.asarray(sizes, float).reshape(-1, 2)
-        self._sizes = np.asarray(sizes, float).reshape(-1, 2)
+        self._sizes = np.array(sizes, dtype=float).reshape(-1, 2)
+        self._half_sizes = 0.5 * self._sizes
         self._heading = float(heading)
 
     def __call__(self, data: mujoco.MjData) -> BoxView:
         """The boxes at ``data.time``."""
         seen = self._observer.observe(data)
-        rel = seen.yaw - self._heading
-        sizes = self._sizes
-        half = 0.5 * (np.abs(np.cos(rel)) * sizes[:, 0] + np.abs(np.sin(rel)) * sizes[:, 1])
-        return BoxView(np.asarray(seen.position), np.asarray(seen.linear_velocity), half,
-                       self._half_sizes)
+        return BoxView(seen.position, seen.linear_velocity,
+                       half_depths_nb(seen.yaw, self._heading, self._sizes), self._half_sizes)
