@@ -117,6 +117,11 @@ class TestContactDetector:
             d.update(0.5, 0.0, 0.0, 1.0)
         with pytest.raises(ValueError, match="box_speed_mps"):
             d.update(2.0, 0.0, float("nan"), 1.0)
+        # The first non-finite argument is named.
+        with pytest.raises(ValueError, match="tracking_error_m"):
+            d.update(2.0, float("inf"), float("nan"), 1.0)
+        with pytest.raises(ValueError, match="foot_box_distance_m"):
+            d.update(2.0, 0.0, 0.0, float("nan"))
         with pytest.raises(ValueError, match="off-thresholds"):
             ContactDetector(e_on=0.01, e_off=0.02)
         with pytest.raises(ValueError, match="d_far"):
@@ -145,6 +150,14 @@ class TestWindowRecorder:
         assert merged.a is not None and np.allclose(merged.a, [[1.0, 2.0]] * 3)
         assert rec.window("other").a is None
         assert len(rec.window("never")) == 0 and rec.windows("never") == ()
+
+    def test_close_ends_the_episode_like_a_sample_out_of_contact(self):
+        rec = WindowRecorder()
+        rec.update(0, True, 0.0, np.ones(3), np.zeros(2))
+        rec.close(0)
+        rec.close("never seen")  # nothing open: nothing to do
+        rec.update(0, True, 0.001, np.ones(3), np.zeros(2))
+        assert [len(w) for w in rec.windows(0)] == [1, 1]
 
     def test_max_samples(self):
         rec = WindowRecorder(max_samples=2)

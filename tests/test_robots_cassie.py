@@ -126,6 +126,30 @@ def test_ik_reaches_swing_target_and_keeps_loops_closed():
     np.testing.assert_allclose(springs, 0.0, atol=1e-3)
 
 
+def test_swing_motor_jacobian_moves_the_tarsus_with_the_knee(setup):
+    scene, kin, data = setup
+    model = scene.model
+    kin.update(data)
+    for leg_index, leg in enumerate(kin.index.legs):
+        jac, foot = kin.swing_motor_jacobian(leg_index), kin.foot_pos[leg_index].copy()
+        assert jac.shape == (3, 5)
+        eps = 1e-6
+        for column, dof in enumerate(leg.motor_dofs):
+            dq = np.zeros(model.nv)
+            dq[dof] = eps
+            if column == 3:  # the knee drives the tarsus through the rigid achilles loop
+                knee = data.qpos[leg.knee_qpos]
+                dq[leg.tarsus_dof] = kin.rigid_map(knee + eps) - kin.rigid_map(knee)
+            moved = mujoco.MjData(model)
+            moved.qpos[:] = data.qpos
+            mujoco.mj_integratePos(model, moved.qpos, dq, 1.0)
+            mujoco.mj_forward(model, moved)
+            kin.update(moved)
+            np.testing.assert_allclose((kin.foot_pos[leg_index] - foot) / eps, jac[:, column],
+                                       atol=1e-4)
+        kin.update(data)
+
+
 def test_quat_error_recovers_rotation():
     err = quat_error(yaw_quat(0.3), yaw_quat(0.1))
     np.testing.assert_allclose(err, [0.0, 0.0, 0.2], atol=1e-12)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Hashable
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -28,6 +29,7 @@ __all__ = [
     "ContactDetector",
     "WindowRecorder",
     "blend",
+    "centroidal_force_nb",
     "centroidal_interaction_force",
 ]
 
@@ -36,9 +38,38 @@ def _vector3(x: ArrayLike, name: str) -> NDArray[np.float64]:
     arr = np.asarray(x, dtype=float)
     if arr.shape != (3,):
         raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # The method, not np.all: the function's dispatch costs more than the test here.
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} contains NaN or inf")
     return arr
+
+
+@numba.njit(cache=True)
+def centroidal_force_nb(total_mass: float, com_acc: NDArray[np.float64],
+                        ground_force: NDArray[np.float64], g: float) -> NDArray[np.float64]:
+    """The arithmetic of :func:`centroidal_interaction_force`, unchecked (for compiled callers).
+
+    ``f_ground − M (a_com − g_vec)`` with ``g_vec = (0, 0, −g)``, component by component.
+
+    Args:
+        total_mass: Robot mass ``M`` [kg].
+        com_acc: Centre-of-mass acceleration (3,) [m/s²].
+        ground_force: Ground reaction force on the robot (3,) [N].
+        g: Gravitational acceleration [m/s²].
+
+    Returns:
+        The force on the box (3,) [N].
+
+    Raises:
+        ValueError: An input is not of shape (3,).
+    """
+    if com_acc.shape[0] != 3 or ground_force.shape[0] != 3:
+        raise ValueError("com_acc and ground_force must have shape (3,)")
+    out = np.empty(3)
+    out[0] = ground_force[0] - total_mass * com_acc[0]
+    out[1] = ground_force[1] - total_mass * com_acc[1]
+    out[2] = ground_force[2] - total_mass * (com_acc[2] + g)
+    return out
 
 
 def centroidal_interaction_force(
@@ -71,8 +102,7 @@ def centroidal_interaction_force(
         raise ValueError(f"g must be finite and > 0, got {g!r}")
     acc = _vector3(com_acc, "com_acc")
     f_ground = _vector3(ground_force_nominal, "ground_force_nominal")
-    g_vec = np.array([0.0, 0.0, -g])
-    return f_ground - total_mass * (acc - g_vec)
+    return centroidal_force_nb(float(total_mass), acc, f_ground, float(g))
 
 
 def blend(f_cm: ArrayLike, f_imp: ArrayLike, gamma: float) -> NDArray[np.float64]:
@@ -181,15 +211,16 @@ class ContactDetector:
         Raises:
             ValueError: On NaN input or time going backwards.
         """
-        args = {
-            "t": t,
-            "tracking_error_m": tracking_error_m,
-            "box_speed_mps": box_speed_mps,
-            "foot_box_distance_m": foot_box_distance_m,
-        }
-        for name, value in args.items():
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value!r}")
+        if not (math.isfinite(t) and math.isfinite(tracking_error_m)
+                and math.isfinite(box_speed_mps) and math.isfinite(foot_box_distance_m)):
+            args = {
+                "t": t,
+                "tracking_error_m": tracking_error_m,
+                "box_speed_mps": box_speed_mps,
+                "foot_box_distance_m": foot_box_distance_m,
+            }
+            name, value = next((k, v) for k, v in args.items() if not math.isfinite(v))
+            raise ValueError(f"{name} must be finite, got {value!r}")
         if t < self._t_last:
             raise ValueError(f"t went backwards: {t} < {self._t_last}")
         self._t_last = t
@@ -241,6 +272,10 @@ class WindowRecorder:
         """Samples recorded for ``obstacle_id`` (0 if none)."""
         return self._count.get(obstacle_id, 0)
 
+    def close(self, obstacle_id: Hashable) -> None:
+        """End the open contact episode with ``obstacle_id``, as a sample out of contact does."""
+        self._open.discard(obstacle_id)
+
     def update(
         self,
         obstacle_id: Hashable,
@@ -266,7 +301,7 @@ class WindowRecorder:
                 with and without acceleration for one obstacle.
         """
         if not in_contact:
-            self._open.discard(obstacle_id)
+            self.close(obstacle_id)
             return
         if self._max is not None and self.n_samples(obstacle_id) >= self._max:
             return
@@ -292,7 +327,7 @@ class WindowRecorder:
         arr = np.asarray(x, dtype=float)
         if arr.shape not in ((2,), (3,)):
             raise ValueError(f"{name} must have shape (2,) or (3,), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise ValueError(f"{name} contains NaN or inf")
         return arr[:2]
 

@@ -31,17 +31,20 @@ f̂ = γ f_cm + (1 − γ) f_imp.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
+from scipy.linalg import lapack
 
 from safewalk.estimation.force import (
     ContactDetector,
     WindowRecorder,
-    blend,
-    centroidal_interaction_force,
+    centroidal_force_nb,
 )
 from safewalk.estimation.mass import (
     BEST_ESTIMATOR,
@@ -72,11 +75,189 @@ def contact_force_from_residual(mass_matrix: np.ndarray, qacc: np.ndarray, bias:
 
     Returns:
         f, the force on the foot, world frame (3,) [N]; the force on the box is −f.
+
+    Raises:
+        numpy.linalg.LinAlgError: LAPACK failed (bad input or no SVD convergence).
     """
-    q, _ = np.linalg.qr(constraint_jac.T, mode="complete")
-    basis = q[:, constraint_jac.shape[0]:]
+    basis = _complete_q(constraint_jac.T)[:, constraint_jac.shape[0]:]
     residual = mass_matrix @ qacc + bias - applied
-    return np.linalg.lstsq((foot_jac @ basis).T, basis.T @ residual, rcond=1e-4)[0]
+    return _lstsq((foot_jac @ basis).T, basis.T @ residual, rcond=1e-4)
+
+
+# np.linalg.qr and np.linalg.lstsq wrap these LAPACK calls in several times their cost on
+# matrices this small. The calls below are theirs (dgeqrf, dorgqr on the zero-padded factor,
+# dgelsd with its optimal workspace), so the results are the same to the bit.
+def _complete_q(a: np.ndarray) -> np.ndarray:
+    """Q (n, n) of the complete QR factorisation of ``a`` (n, m), n ≥ m, C-ordered."""
+    n, m = a.shape
+    factor, tau, _, info = lapack.dgeqrf(a)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgeqrf failed with info {info}")
+    q = np.zeros((n, n), order="F")
+    q[:, :m] = factor
+    q, _, info = lapack.dorgqr(q, tau, lwork=max(1, 32 * n), overwrite_a=True)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dorgqr failed with info {info}")
+    # C order as np.linalg.qr returns it: the products with Q then take the same BLAS path.
+    return np.ascontiguousarray(q)
+
+
+@functools.cache
+def _gelsd_workspace(m: int, n: int) -> tuple[int, int]:
+    """Optimal ``(lwork, liwork)`` of dgelsd for an (m, n) system with one right-hand side."""
+    work, iwork, info = lapack.dgelsd_lwork(m, n, 1, -1.0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgelsd workspace query failed with info {info}")
+    return int(work), int(iwork)
+
+
+def _lstsq(a: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
+    """``np.linalg.lstsq(a, b, rcond)[0]`` for one right-hand side b (m,): x (n,)."""
+    m, n = a.shape
+    rhs = np.zeros((max(m, n), 1), order="F")
+    rhs[:m, 0] = b
+    lwork, liwork = _gelsd_workspace(m, n)
+    x, _, _, info = lapack.dgelsd(np.asfortranarray(a), rhs, lwork, liwork, cond=rcond,
+                                  overwrite_a=True, overwrite_b=True)
+    if info != 0:
+        raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+    return x[:n, 0].copy()
+
+
+@numba.njit(cache=True)
+def low_pass_derivative_nb(state: np.ndarray, value: np.ndarray, alpha: float,
+                           dt: float) -> np.ndarray:
+    """One step of :class:`DerivativeFilter`: the low-pass ``state`` updated, its derivative.
+
+    ``y ← y + α (x − y)`` and ``ẏ = (y_new − y_old) / Δt``, per entry.
+
+    Args:
+        state: The filtered value y (n,), updated in place.
+        value: The new sample x (n,).
+        alpha: Filter gain α = Δt / (τ + Δt).
+        dt: Time since the last sample Δt [s].
+
+    Returns:
+        ẏ (n,), a fresh array.
+
+    Raises:
+        ValueError: ``state`` and ``value`` differ in length.
+    """
+    if value.shape[0] != state.shape[0]:
+        raise ValueError("low_pass_derivative_nb: state and value differ in length")
+    derivative = np.empty(state.shape[0])
+    for i in range(state.shape[0]):
+        filtered = state[i] + alpha * (value[i] - state[i])
+        derivative[i] = (filtered - state[i]) / dt
+        state[i] = filtered
+    return derivative
+
+
+@numba.njit(cache=True)
+def impedance_force_nb(foot_jacobian: np.ndarray, pd_torque: np.ndarray) -> np.ndarray:
+    """The paper's impedance estimate on the joint side, f_imp = (J Jᵀ)⁻¹ J τ_PD (3,) [N].
+
+    NaN when J Jᵀ is singular (or J, τ are not finite): no impedance estimate this tick.
+
+    Args:
+        foot_jacobian: Swing-foot Jacobian J w.r.t. the swing motors (3, k).
+        pd_torque: Swing-leg joint PD torque τ_PD (k,) [N·m].
+
+    Raises:
+        ValueError: Mismatched shapes.
+    """
+    if foot_jacobian.shape[0] != 3 or foot_jacobian.shape[1] != pd_torque.shape[0]:
+        raise ValueError("impedance_force_nb: foot_jacobian must be (3, k) for pd_torque (k,)")
+    jac = np.ascontiguousarray(foot_jacobian)
+    jjt = jac @ jac.T
+    rhs = jac @ np.ascontiguousarray(pd_torque)
+    try:
+        return np.linalg.solve(jjt, rhs)
+    except Exception:  # singular, or NaN input
+        return np.full(3, np.nan)
+
+
+@numba.njit(cache=True)
+def interaction_forces_nb(lip_stiffness: float, mass: float, gravity: float, gamma: float,
+                          com: np.ndarray, pivot_xy: np.ndarray, com_acc: np.ndarray,
+                          force_imp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The centroidal estimate and the paper's blend of one tick (module docstring).
+
+    f_ground = (m λ² (c − p)_x, m λ² (c − p)_y, m g), f_cm = f_ground − m (c̈ − g_vec)
+    (`centroidal_force_nb`), f̂ = γ f_cm + (1 − γ) f_imp (`force.blend`). The checks are those
+    of ``force.centroidal_interaction_force`` and ``force.blend``, in their order.
+
+    Args:
+        lip_stiffness: m λ² [N/m].
+        mass: Robot mass m [kg].
+        gravity: g [m/s²].
+        gamma: Blend weight γ.
+        com: COM position (3,) [m].
+        pivot_xy: Stance pivot x, y (2,) [m].
+        com_acc: COM acceleration c̈ (3,) [m/s²].
+        force_imp: Impedance estimate f_imp (3,) [N].
+
+    Returns:
+        ``(f_cm, f̂)``, forces on the box (3,) [N].
+
+    Raises:
+        ValueError: A non-finite c̈, f_ground, f_cm or f_imp.
+    """
+    for k in range(3):
+        if not math.isfinite(com_acc[k]):
+            raise ValueError("com_acc contains NaN or inf")
+    ground = np.array([lip_stiffness * (com[0] - pivot_xy[0]),
+                       lip_stiffness * (com[1] - pivot_xy[1]), mass * gravity])
+    for k in range(3):
+        if not math.isfinite(ground[k]):
+            raise ValueError("ground_force_nominal contains NaN or inf")
+    force_cm = centroidal_force_nb(mass, com_acc, ground, gravity)
+    for k in range(3):
+        if not math.isfinite(force_cm[k]):
+            raise ValueError("f_cm contains NaN or inf")
+    for k in range(3):
+        if not math.isfinite(force_imp[k]):
+            raise ValueError("f_imp contains NaN or inf")
+    force_paper = np.empty(3)
+    for k in range(3):
+        force_paper[k] = gamma * force_cm[k] + (1.0 - gamma) * force_imp[k]
+    return force_cm, force_paper
+
+
+@numba.njit(cache=True)
+def foot_box_proximity_nb(foot_xy: np.ndarray, box_positions: np.ndarray,
+                          box_half_sizes: np.ndarray, box_velocities: np.ndarray,
+                          box: int) -> tuple[float, float]:
+    """Distance from the foot to a box's footprint and the box's horizontal speed.
+
+    The footprint is taken axis-aligned: gap g = max(|f − c|_xy − half size, 0) per axis,
+    distance ‖g‖; speed ‖v_xy‖ (NaN propagates through both).
+
+    Args:
+        foot_xy: Swing foot's front end x, y (2,) [m].
+        box_positions: Box centres (n, 3) [m].
+        box_half_sizes: Half footprint extents (n, 2) [m].
+        box_velocities: Box velocities (n, 3) [m/s].
+        box: The box.
+
+    Returns:
+        ``(distance [m], speed [m/s])``.
+
+    Raises:
+        ValueError: Mismatched shapes or a box index outside them.
+    """
+    n = box_positions.shape[0]
+    if (foot_xy.shape[0] != 2 or box_half_sizes.shape[0] != n or box_velocities.shape[0] != n
+            or box_positions.shape[1] < 2 or box_half_sizes.shape[1] != 2
+            or box_velocities.shape[1] < 2 or not 0 <= box < n):
+        raise ValueError("foot_box_proximity_nb: mismatched shapes or box index")
+    gap = np.empty(2)
+    for k in range(2):
+        gap[k] = abs(foot_xy[k] - box_positions[box, k]) - box_half_sizes[box, k]
+        if gap[k] < 0.0:
+            gap[k] = 0.0
+    return (math.hypot(gap[0], gap[1]),
+            math.hypot(box_velocities[box, 0], box_velocities[box, 1]))
 
 
 class DerivativeFilter:
@@ -94,14 +275,17 @@ class DerivativeFilter:
         self.derivative = np.zeros(size)
 
     def update(self, t: float, value: np.ndarray) -> np.ndarray:
-        """Add a sample at time t [s]; return the current derivative estimate."""
+        """Add a sample at time t [s]; return the current derivative estimate.
+
+        The estimate is a fresh array after each sample that moves time on (callers keep
+        views of it), the same one otherwise.
+        """
         if self._time is None:
             self._value = np.array(value, float)
         elif t > self._time:
-            alpha = (t - self._time) / (self.tau + (t - self._time))
-            filtered = self._value + alpha * (value - self._value)
-            self.derivative = (filtered - self._value) / (t - self._time)
-            self._value = filtered
+            dt = t - self._time
+            self.derivative = low_pass_derivative_nb(self._value, np.asarray(value, dtype=float),
+                                                     dt / (self.tau + dt), dt)
         self._time = t
         return self.derivative
 
@@ -170,10 +354,13 @@ class OnlineEstimator:
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
         if not force_scale > 0.0:
             raise ValueError(f"force_scale must be > 0, got {force_scale!r}")
+        if not (math.isfinite(robot_mass) and robot_mass > 0.0):
+            raise ValueError(f"robot_mass must be finite and > 0, got {robot_mass!r}")
         self.gamma = gamma
         self.force_scale = force_scale
         self.mass = robot_mass
         self.lam = lam
+        self._lip_stiffness = self.mass * self.lam ** 2  # m λ² [N/m]
         self.frictions = tuple(frictions)
         n = len(self.frictions)
         self._com_acc = DerivativeFilter(3, cutoff_hz)
@@ -209,25 +396,16 @@ class OnlineEstimator:
             The estimated force on the box being touched, world frame (3,) [N]: the reaction
             of the inverse-dynamics force when the signals carry one, else the paper's blend.
         """
-        t, com, com_vel, pivot_xy = signals.t, signals.com, signals.com_velocity, signals.pivot_xy
-        foot_jacobian, pd_torque = signals.foot_jacobian, signals.pd_torque
-        foot_force_id, tracking_error, foot_xy = (signals.foot_force, signals.tracking_error,
-                                                  signals.foot_xy)
-        acc = self._com_acc.update(t, com_vel)
+        t = signals.t
+        acc = self._com_acc.update(t, signals.com_velocity)
         box_acc = self._box_acc.update(t, box_velocities.reshape(-1)).reshape(-1, 3)
-        ground = np.array([self.mass * self.lam ** 2 * (com[0] - pivot_xy[0]),
-                           self.mass * self.lam ** 2 * (com[1] - pivot_xy[1]),
-                           self.mass * GRAVITY])
-        self.force_cm = centroidal_interaction_force(self.mass, acc, ground, GRAVITY)
-        if foot_jacobian is not None and pd_torque is not None:
-            jjt = foot_jacobian @ foot_jacobian.T
-            try:
-                self.force_imp = np.linalg.solve(jjt, foot_jacobian @ pd_torque)
-            except np.linalg.LinAlgError:  # a singular foot Jacobian: no impedance estimate
-                self.force_imp = np.full(3, np.nan)
-        self.force_paper = blend(self.force_cm, self.force_imp, self.gamma)
-        if foot_force_id is not None:
-            self.force_id = -np.asarray(foot_force_id, float)
+        if signals.foot_jacobian is not None and signals.pd_torque is not None:
+            self.force_imp = impedance_force_nb(signals.foot_jacobian, signals.pd_torque)
+        self.force_cm, self.force_paper = interaction_forces_nb(
+            self._lip_stiffness, self.mass, GRAVITY, self.gamma, signals.com, signals.pivot_xy,
+            acc, self.force_imp)
+        if signals.foot_force is not None:
+            self.force_id = -np.asarray(signals.foot_force, float)
             self.force = self.force_id
         else:
             self.force = self.force_paper
@@ -240,16 +418,17 @@ class OnlineEstimator:
             if i != probed_box:
                 self.in_contact[i] = False
                 detector.reset()
-                self.recorder.update(i, False, t, self.force, box_velocities[i, :2],
-                                     box_acc[i, :2])
+                self.recorder.close(i)
                 continue
-            gap = np.maximum(np.abs(foot_xy - box_positions[i, :2]) - box_half_sizes[i], 0.0)
-            distance = float(np.hypot(gap[0], gap[1]))
-            speed = float(np.hypot(box_velocities[i, 0], box_velocities[i, 1]))
-            active = detector.update(t, tracking_error, speed, distance)
+            distance, speed = foot_box_proximity_nb(signals.foot_xy, box_positions,
+                                                    box_half_sizes, box_velocities, i)
+            active = detector.update(t, signals.tracking_error, speed, distance)
             self.in_contact[i] = active
-            self.recorder.update(i, active, t, self.force_scale * self.force,
-                                 box_velocities[i, :2], box_acc[i, :2])
+            if active:
+                self.recorder.update(i, True, t, self.force_scale * self.force,
+                                     box_velocities[i, :2], box_acc[i, :2])
+            else:
+                self.recorder.close(i)
         return self.force
 
     def finish_box(self, box: int) -> BoxEstimates:

@@ -43,6 +43,7 @@ _MOTORS_PER_LEG = 5
 _FOOT_FRONT_OFFSET = FOOT_HALF_LENGTH + FOOT_RADIUS
 # Knee step of the central difference of the rigid tarsus map [rad].
 _KNEE_STEP = 1e-4
+_KNEE_ENDS = np.array([_KNEE_STEP, -_KNEE_STEP])
 
 
 class CassieBiped:
@@ -250,12 +251,12 @@ class CassieBiped:
         The knee column includes the tarsus it drives through the achilles rod, at the slope
         d tarsus / d knee of the rigid map.
         """
-        indices = self.index.legs[leg]
-        jac = self.foot_jac_pos[leg][:, indices.motor_dofs].copy()
-        knee = self._state.qpos[indices.knee_qpos]
-        slope = (self.rigid_map(knee + _KNEE_STEP) - self.rigid_map(knee - _KNEE_STEP)) / (
-            2 * _KNEE_STEP)
-        jac[:, KNEE_MOTOR] += slope * self.foot_jac_pos[leg][:, indices.tarsus_dof]
+        indices, foot = self.index.legs[leg], self.foot_jac_pos[leg]
+        jac = foot[:, indices.motor_dofs]  # fancy indexing: already a copy
+        # Both ends of the central difference in one interpolation: knee + h and knee − h.
+        ends = self.rigid_map(self._state.qpos[indices.knee_qpos] + _KNEE_ENDS)
+        slope = (ends[0] - ends[1]) / (2 * _KNEE_STEP)
+        jac[:, KNEE_MOTOR] += slope * foot[:, indices.tarsus_dof]
         return jac
 
     def mass_matrix(self) -> np.ndarray:
