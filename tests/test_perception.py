@@ -34,11 +34,11 @@ def tumbling_state(scene):
     return data
 
 
-def object_velocity(model, data, body):
-    """(angular, linear) world-frame velocity of the body origin from MuJoCo itself."""
-    vel = np.zeros(6)
+def linear_velocity(model, data, body):
+    """World-frame velocity of the body origin from MuJoCo itself."""
+    vel = np.zeros(6)  # (angular, linear)
     mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
-    return vel[:3], vel[3:]
+    return vel[3:]
 
 
 def test_noise_free_observation_is_the_truth(scene):
@@ -50,13 +50,8 @@ def test_noise_free_observation_is_the_truth(scene):
         np.testing.assert_allclose(obs.position[i], data.xpos[body], atol=1e-12)
         rot = data.xmat[body].reshape(3, 3)
         assert obs.yaw[i] == pytest.approx(math.atan2(rot[1, 0], rot[0, 0]), abs=1e-12)
-        angular, linear = object_velocity(model, data, body)
-        np.testing.assert_allclose(obs.linear_velocity[i], linear, atol=1e-12)
-        np.testing.assert_allclose(obs.angular_velocity[i], angular, atol=1e-12)
-        # The free joint's angular qvel is body-frame: it differs from the world one when tilted.
-        joint = model.body_jntadr[body]
-        body_frame = data.qvel[model.jnt_dofadr[joint] + 3:model.jnt_dofadr[joint] + 6]
-        assert np.linalg.norm(body_frame - angular) > 0.1
+        np.testing.assert_allclose(obs.linear_velocity[i], linear_velocity(model, data, body),
+                                   atol=1e-12)
 
 
 def test_upright_yaw_matches_the_scenario(scene):
@@ -81,9 +76,8 @@ def test_observation_is_current_after_a_step(scene):
     np.testing.assert_allclose(obs.position, data.xpos[list(scene.box_bodies)], atol=1e-12)
     assert np.abs(stale - obs.position).max() > 1e-4
     for i, body in enumerate(scene.box_bodies):
-        angular, linear = object_velocity(model, data, body)
-        np.testing.assert_allclose(obs.linear_velocity[i], linear, atol=1e-12)
-        np.testing.assert_allclose(obs.angular_velocity[i], angular, atol=1e-12)
+        np.testing.assert_allclose(obs.linear_velocity[i], linear_velocity(model, data, body),
+                                   atol=1e-12)
 
 
 def test_observation_arrays_are_read_only(scene):
@@ -129,9 +123,8 @@ def test_noise_has_the_configured_sigma(scene):
     channels = np.column_stack([dpos[..., :2].reshape(n, -1), dvel[..., :2].reshape(n, -1), dyaw])
     corr = np.corrcoef(channels.T) - np.eye(channels.shape[1])
     assert np.abs(corr).max() < 4 / math.sqrt(n)
-    # Vertical components and spin are exact.
+    # Vertical components are exact.
     assert np.all(dpos[..., 2] == 0.0) and np.all(dvel[..., 2] == 0.0)
-    assert all(np.array_equal(o.angular_velocity, truth.angular_velocity) for o in obs)
 
 
 def test_same_seed_same_observations(scene):
@@ -180,13 +173,8 @@ def test_a_quaternion_off_unit_length_is_normalised_first(scene):
     data.qpos[qa[0] + 3:qa[0] + 7] = 3.0 * np.array([math.cos(yaw / 2), 0.0, 0.0,
                                                      math.sin(yaw / 2)])
     data.qpos[qa[1] + 3:qa[1] + 7] = 0.0  # degenerate: read as no rotation, as MuJoCo does
-    body_rate = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3])
-    data.qvel[model.jnt_dofadr[model.body_jntadr[scene.box_bodies[0]]]:][:6] = body_rate
     obs = BoxObserver(model, scene.box_bodies, Perception(), np.random.default_rng(0)).observe(data)
     np.testing.assert_allclose(obs.yaw, [yaw, 0.0], atol=1e-12)
-    rotated = np.zeros(3)
-    mujoco.mju_rotVecQuat(rotated, body_rate[3:], data.qpos[qa[0] + 3:qa[0] + 7] / 3.0)
-    np.testing.assert_allclose(obs.angular_velocity[0], rotated, atol=1e-12)
 
 
 def test_perceived_half_depths_turn_with_the_box(scene):

@@ -1,7 +1,6 @@
 """Faults injected at run time: each ends or degrades the episode with a named status, a
 summary entry and one log line, and never escapes as an exception."""
 
-import dataclasses
 import json
 import logging
 
@@ -120,8 +119,7 @@ def test_nan_ik_is_a_wbc_fault(monkeypatch, caplog):
 
 def test_nan_box_pose_is_a_perception_fault(monkeypatch, caplog):
     def nan_pose(observation):
-        return dataclasses.replace(observation, position=np.full_like(observation.position,
-                                                                      np.nan))
+        return observation._replace(position=np.full_like(observation.position, np.nan))
 
     wrapper = later(BoxObserver.observe, nan_pose)
     monkeypatch.setattr(BoxObserver, "observe", wrapper)

@@ -284,8 +284,8 @@ class DerivativeFilter:
             self._value = np.array(value, float)
         elif t > self._time:
             dt = t - self._time
-            self.derivative = low_pass_derivative_nb(self._value, np.asarray(value, dtype=float),
-                                                     dt / (self.tau + dt), dt)
+            self.derivative = low_pass_derivative_nb(self._value, value, dt / (self.tau + dt),
+                                                     dt)
         self._time = t
         return self.derivative
 
@@ -409,7 +409,9 @@ class OnlineEstimator:
             self.force = self.force_id
         else:
             self.force = self.force_paper
-        if not np.isfinite(self.force).all():
+        force = self.force
+        if not (math.isfinite(force[0]) and math.isfinite(force[1])
+                and math.isfinite(force[2])):
             # Degrade, do not fail: a sample that cannot be trusted is not recorded (the
             # windows keep their state), and the count is reported.
             self.dropped_samples += 1

@@ -41,6 +41,17 @@ _NAVIGATION, _PROBING = 0, 1
 _GOAL_SLACK = 1e-9
 
 
+def _keep_max_abs(maxima: NDArray[np.float64], values: tuple[float, float]) -> None:
+    """``maxima ← max(maxima, |values|)`` for two planes, a NaN sticking as in ``np.maximum``.
+
+    Scalar arithmetic: faster than numpy's call overhead on a 2-tuple.
+    """
+    for k in range(2):
+        magnitude = abs(values[k])
+        if magnitude > maxima[k] or magnitude != magnitude:
+            maxima[k] = magnitude
+
+
 @numba.njit(cache=True)
 def step_metrics_nb(tau: NDArray[np.float64], max_torque: NDArray[np.float64],
                     qpos: NDArray[np.float64], xpos: NDArray[np.float64],
@@ -231,8 +242,7 @@ class EpisodeAccount:
         self._min_h_row = _PROBING if record.probing else _NAVIGATION
         observed = record.dob_estimate is not None
         if observed and record.step is not None:
-            np.maximum(metrics.max_dob_correction, np.abs(record.step.correction),
-                       out=metrics.max_dob_correction)
+            _keep_max_abs(metrics.max_dob_correction, record.step.correction)
         gait = record.gait
         if gait.step_count != self._step_count:
             self._step_count = gait.step_count
@@ -240,8 +250,7 @@ class EpisodeAccount:
             metrics.footsteps.append((float(d.time), float(gait.last_step[0]),
                                       float(gait.last_pivot[0]), float(gait.last_pivot[1])))
             if observed:
-                np.maximum(metrics.max_dob_estimate, np.abs(record.dob_estimate),
-                           out=metrics.max_dob_estimate)
+                _keep_max_abs(metrics.max_dob_estimate, record.dob_estimate)
         plan = record.command.safety
         if plan is not None and plan is not self._plan:
             self._plan = plan
@@ -253,10 +262,13 @@ class EpisodeAccount:
                 metrics.first_fallback_s = float(d.time)
             metrics.max_slack = max(metrics.max_slack, *plan.result.slack, 0.0)
         interaction = record.interaction
-        if interaction is not None and interaction.in_contact.any():
+        if interaction is None:
+            return
+        in_contact = interaction.in_contact.tolist()
+        if True in in_contact:
             # Ground truth for the force estimate (metrics only): MuJoCo's contact forces of
-            # the robot on the box in contact, read after the completed step.
-            box = int(np.argmax(interaction.in_contact))
+            # the robot on the box in contact (the first), read after the completed step.
+            box = in_contact.index(True)
             self.force_samples.append((box, self._box_forces(d)[box],
                                        interaction.force_cm.copy(),
                                        interaction.force_imp.copy(),

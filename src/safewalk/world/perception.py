@@ -8,7 +8,7 @@ MuJoCo conventions used here (checked against ``mj_objectVelocity`` in
 ``tests/test_perception.py``): a free joint's ``qpos`` is ``[p, q]``, the body origin in the
 world frame and the body→world unit quaternion ``(w, x, y, z)``; its ``qvel`` is ``[v, ω_b]``,
 the linear velocity of the body origin in the WORLD frame and the angular velocity in the
-BODY frame. The world-frame angular velocity is ``ω = R(q) ω_b``.
+BODY frame. Nothing in the controller uses a box's spin beyond its yaw, so ``ω_b`` is not read.
 
 Frames: world, ``z`` up. A box body's origin is its centre (the scene gives each box one
 centred geom), so "position" is the box centre.
@@ -36,12 +36,12 @@ def box_states_nb(qpos: NDArray[np.float64], qvel: NDArray[np.float64],
                   qpos_adr: NDArray[np.intp], dof_adr: NDArray[np.intp],
                   normals: NDArray[np.float64],
                   sigma: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Every box's noisy position and velocity, its spin, and the two arguments of its yaw.
+    """Every box's noisy position and velocity, and the two arguments of its yaw.
 
     Per box i, with free-joint ``qpos = [p, q]`` and ``qvel = [v, ω_b]`` and the noise
     ``ε_ik = normals[i, k] σ_k`` on the channels (x, y, vx, vy, yaw): the position p + (ε_0,
-    ε_1, 0), the velocity v + (ε_2, ε_3, 0), the world angular velocity ω = R(q̂) ω_b, and
-    the yaw arguments ``2(wz + xy)`` and ``1 − 2(y² + z²)`` of the quaternion q̂ = q/‖q‖
+    ε_1, 0), the velocity v + (ε_2, ε_3, 0), and the yaw arguments ``2(wz + xy)`` and
+    ``1 − 2(y² + z²)`` of the quaternion q̂ = q/‖q‖
     normalised as ``mju_normalize4`` does (left alone within 1e-15 of unit length, ``(1, 0, 0,
     0)`` below 1e-15). The yaw itself is left to ``np.arctan2``, whose vectorised float64 loop
     rounds differently from the C library's ``atan2``.
@@ -55,9 +55,9 @@ def box_states_nb(qpos: NDArray[np.float64], qvel: NDArray[np.float64],
         sigma: Standard deviation of each channel (5,).
 
     Returns:
-        ``(states, yaw_args)``: ``states`` (3, n, 3) holds the positions [m], the velocities
-        [m/s] and the angular velocities [rad/s], world frame; ``yaw_args`` (2, n) the
-        numerator and denominator of each box's yaw.
+        ``(states, yaw_args)``: ``states`` (2, n, 3) holds the positions [m] and the
+        velocities [m/s], world frame; ``yaw_args`` (2, n) the numerator and denominator of
+        each box's yaw.
 
     Raises:
         ValueError: Mismatched shapes or an address outside ``qpos`` or ``qvel``.
@@ -65,11 +65,11 @@ def box_states_nb(qpos: NDArray[np.float64], qvel: NDArray[np.float64],
     n = qpos_adr.shape[0]
     if dof_adr.shape[0] != n or normals.shape != (n, 5) or sigma.shape[0] != 5:
         raise ValueError("box_states_nb: mismatched shapes")
-    states = np.zeros((3, n, 3))
+    states = np.empty((2, n, 3))
     yaw_args = np.empty((2, n))
     for i in range(n):
         a, b = qpos_adr[i], dof_adr[i]
-        if not (0 <= a and a + 7 <= qpos.shape[0] and 0 <= b and b + 6 <= qvel.shape[0]):
+        if not (0 <= a and a + 7 <= qpos.shape[0] and 0 <= b and b + 3 <= qvel.shape[0]):
             raise ValueError("box_states_nb: free-joint address outside qpos or qvel")
         for k in range(3):
             states[0, i, k] = qpos[a + k]
@@ -84,12 +84,6 @@ def box_states_nb(qpos: NDArray[np.float64], qvel: NDArray[np.float64],
         elif abs(norm - 1.0) > 1e-15:
             inverse = 1.0 / norm
             w, x, y, z = w * inverse, x * inverse, y * inverse, z * inverse
-        # ω = ω_b + 2 w (u × ω_b) + 2 u × (u × ω_b), u = (x, y, z): the rotation by q̂.
-        ox, oy, oz = qvel[b + 3], qvel[b + 4], qvel[b + 5]
-        cx, cy, cz = y * oz - z * oy, z * ox - x * oz, x * oy - y * ox
-        states[2, i, 0] = ox + 2.0 * (w * cx + y * cz - z * cy)
-        states[2, i, 1] = oy + 2.0 * (w * cy + z * cx - x * cz)
-        states[2, i, 2] = oz + 2.0 * (w * cz + x * cy - y * cx)
         yaw_args[0, i] = 2.0 * (w * z + x * y)
         yaw_args[1, i] = 1.0 - 2.0 * (y * y + z * z)
     return states, yaw_args
@@ -154,14 +148,12 @@ class BoxObservation(NamedTuple):
             heading of the box's x axis, ``atan2(2(wz + xy), 1 − 2(y² + z²))`` (the ZYX yaw,
             exact for an upright box).
         linear_velocity: ``(n, 3)`` velocity of each box centre [m/s], world frame.
-        angular_velocity: ``(n, 3)`` angular velocity [rad/s], world frame.
         time: Simulation time of the observation [s].
     """
 
     position: NDArray[np.float64]
     yaw: NDArray[np.float64]
     linear_velocity: NDArray[np.float64]
-    angular_velocity: NDArray[np.float64]
     time: float
 
 
@@ -171,8 +163,7 @@ class BoxObserver:
     Noise (independent, zero-mean, standard deviations from ``noise``; the meaning of
     :class:`safewalk.scenario.Perception`): ``position_noise_m`` on the centre's x and y,
     ``velocity_noise_mps`` on vx and vy, ``yaw_noise_rad`` on the yaw. The vertical components
-    and the angular velocity are exact: boxes rest on a known floor, and nothing in the
-    controller uses a box's spin beyond its yaw. Every call draws the same number of normal
+    are exact: boxes rest on a known floor. Every call draws the same number of normal
     variates whatever the σ, so with one seed, turning one noise on does not change the samples
     another noise gets.
 
@@ -212,6 +203,8 @@ class BoxObserver:
                                 noise.velocity_noise_mps, noise.velocity_noise_mps,
                                 noise.yaw_noise_rad])
         self._rng = rng
+        # The draws of one call, refilled in place (the observation copies what it needs).
+        self._normals = np.empty((self._n, 5))
 
     def observe(self, data: mujoco.MjData) -> BoxObservation:
         """One noisy observation of every box at ``data.time``.
@@ -222,15 +215,14 @@ class BoxObserver:
         Returns:
             The observation; its arrays are fresh copies, read-only.
         """
-        normals = self._rng.standard_normal((self._n, 5))
+        normals = self._rng.standard_normal(out=self._normals)
         states, yaw_args = box_states_nb(data.qpos, data.qvel, self._qpos_adr, self._dof_adr,
                                          normals, self._sigma)
         yaw = noisy_yaw_nb(np.arctan2(yaw_args[0], yaw_args[1]), normals, self._sigma)
-        # Views of a read-only array are read-only: one flag for the three (n, 3) arrays.
-        states.flags.writeable = False
-        yaw.flags.writeable = False
-        position, linear, angular = states
-        return BoxObservation(position, yaw, linear, angular, float(data.time))
+        # Views of a read-only array are read-only: one flag for both (n, 3) arrays.
+        states.setflags(write=False)
+        yaw.setflags(write=False)
+        return BoxObservation(states[0], yaw, states[1], float(data.time))
 
 
 class BoxPerception:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 
 import mujoco
+import numba
 import numpy as np
 
 from safewalk.robots.cassie.constants import (
@@ -43,7 +44,6 @@ _MOTORS_PER_LEG = 5
 _FOOT_FRONT_OFFSET = FOOT_HALF_LENGTH + FOOT_RADIUS
 # Knee step of the central difference of the rigid tarsus map [rad].
 _KNEE_STEP = 1e-4
-_KNEE_ENDS = np.array([_KNEE_STEP, -_KNEE_STEP])
 
 
 class CassieBiped:
@@ -251,13 +251,11 @@ class CassieBiped:
         The knee column includes the tarsus it drives through the achilles rod, at the slope
         d tarsus / d knee of the rigid map.
         """
-        indices, foot = self.index.legs[leg], self.foot_jac_pos[leg]
-        jac = foot[:, indices.motor_dofs]  # fancy indexing: already a copy
-        # Both ends of the central difference in one interpolation: knee + h and knee − h.
-        ends = self.rigid_map(self._state.qpos[indices.knee_qpos] + _KNEE_ENDS)
-        slope = (ends[0] - ends[1]) / (2 * _KNEE_STEP)
-        jac[:, KNEE_MOTOR] += slope * foot[:, indices.tarsus_dof]
-        return jac
+        indices, rigid = self.index.legs[leg], self.rigid_map
+        return swing_motor_jacobian_nb(self.foot_jac_pos[leg], indices.motor_dofs,
+                                       indices.tarsus_dof,
+                                       float(self._state.qpos[indices.knee_qpos]), rigid.knee,
+                                       rigid.tarsus)
 
     def mass_matrix(self) -> np.ndarray:
         """Joint-space inertia of the robot's dofs, from ``mj_fullM`` at the last update."""
@@ -275,6 +273,45 @@ class CassieBiped:
         if self._data is None:
             raise RuntimeError("CassieBiped.update must be called before reading the state")
         return self._data
+
+
+@numba.njit(cache=True)
+def swing_motor_jacobian_nb(foot_jac: np.ndarray, motor_dofs: np.ndarray, tarsus_dof: int,
+                            knee: float, knee_table: np.ndarray,
+                            tarsus_table: np.ndarray) -> np.ndarray:
+    """Foot-point Jacobian w.r.t. a leg's motors, the tarsus following the knee (3, 5).
+
+    ``J_m = J[:, motors]`` with ``s J[:, tarsus]`` added to the knee column, s = d tarsus /
+    d knee of the rigid map (tabulated, interpolated linearly as ``np.interp`` does) by the
+    central difference (τ(k + h) − τ(k − h)) / 2h, h = 1e-4 rad.
+
+    Args:
+        foot_jac: Position Jacobian of the foot point (3, nv).
+        motor_dofs: Dof of each of the leg's motors (5,), the knee at ``KNEE_MOTOR``.
+        tarsus_dof: Dof of the leg's tarsus.
+        knee: Knee angle [rad].
+        knee_table: Knee angles of the rigid map (m,) [rad], increasing.
+        tarsus_table: Rigid tarsus angle at each (m,) [rad].
+
+    Raises:
+        ValueError: Mismatched shapes or a dof outside the Jacobian.
+    """
+    n_dof = foot_jac.shape[1]
+    if (foot_jac.shape[0] != 3 or knee_table.shape != tarsus_table.shape
+            or motor_dofs.shape[0] <= KNEE_MOTOR or not 0 <= tarsus_dof < n_dof):
+        raise ValueError("swing_motor_jacobian_nb: mismatched shapes or dofs")
+    jac = np.empty((3, motor_dofs.shape[0]))
+    for c in range(motor_dofs.shape[0]):
+        dof = motor_dofs[c]
+        if not 0 <= dof < n_dof:
+            raise ValueError("swing_motor_jacobian_nb: motor dof outside the Jacobian")
+        for r in range(3):
+            jac[r, c] = foot_jac[r, dof]
+    ends = np.interp(np.array([knee + _KNEE_STEP, knee - _KNEE_STEP]), knee_table, tarsus_table)
+    slope = (ends[0] - ends[1]) / (2 * _KNEE_STEP)
+    for r in range(3):
+        jac[r, KNEE_MOTOR] += slope * foot_jac[r, tarsus_dof]
+    return jac
 
 
 def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
