@@ -81,17 +81,20 @@ def test_the_filter_differentiates_a_ramp_and_hands_out_fresh_arrays():
     from safewalk.estimation.online import DerivativeFilter
 
     filt = DerivativeFilter(2, cutoff_hz=20.0)
+    filt.update(0.0, np.array([0.0, 0.0]))
+    np.testing.assert_array_equal(filt.derivative, [0.0, 0.0])  # one sample: no rate yet
     kept = []
-    for k in range(400):
+    for k in range(1, 400):
         t = 1e-3 * k
-        kept.append(filt.update(t, np.array([2.0 * t, -t])))
+        filt.update(t, np.array([2.0 * t, -t]))
+        kept.append(filt.derivative)
     np.testing.assert_allclose(kept[-1], [2.0, -1.0], rtol=1e-6)
     # The first step sees α of the jump, and later samples do not overwrite it (the recorder
     # keeps views of these arrays).
     alpha = 1e-3 / (filt.tau + 1e-3)
-    np.testing.assert_allclose(kept[1], [2.0 * alpha, -alpha], rtol=1e-12)
-    assert kept[1] is not kept[2]
-    assert filt.update(0.399, np.array([5.0, 5.0])) is kept[-1]  # no time step: no new value
+    np.testing.assert_allclose(kept[0], [2.0 * alpha, -alpha], rtol=1e-12)
+    filt.update(0.399, np.array([5.0, 5.0]))  # no time step: nothing changes
+    np.testing.assert_array_equal(filt.derivative, kept[-1])
 
 
 def test_tick_forces_are_the_papers_formulas():

@@ -101,9 +101,10 @@ class InteractionSensing:
         """
         robot, swing = self.robot, 1 - stance
         n = robot.robot_nv
-        qacc = self._qacc.update(robot.time, robot.qvel[:n])
+        self._qacc.update(robot.time, robot.qvel[:n])
         foot_force = None
         if measured_box is not None:
+            qacc = self._qacc.derivative
             constraints = np.vstack((robot.holonomic_rows[:, :n],
                                      robot.contact_rows(stance, full=True)[:, :n]))
             foot_force = contact_force_from_residual(

@@ -125,32 +125,25 @@ def _lstsq(a: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def low_pass_derivative_nb(state: np.ndarray, value: np.ndarray, alpha: float,
-                           dt: float) -> np.ndarray:
-    """One step of :class:`DerivativeFilter`: the low-pass ``state`` updated, its derivative.
-
-    ``y ← y + α (x − y)`` and ``ẏ = (y_new − y_old) / Δt``, per entry.
+def low_pass_step_nb(value: np.ndarray, previous: np.ndarray, sample: np.ndarray,
+                     alpha: float) -> None:
+    """One step of :class:`DerivativeFilter`'s low-pass, in place: y_prev ← y, y ← y + α (x − y).
 
     Args:
-        state: The filtered value y (n,), updated in place.
-        value: The new sample x (n,).
+        value: The filtered value y (n,), updated.
+        previous: Receives the value before the step (n,).
+        sample: The new sample x (n,).
         alpha: Filter gain α = Δt / (τ + Δt).
-        dt: Time since the last sample Δt [s].
-
-    Returns:
-        ẏ (n,), a fresh array.
 
     Raises:
-        ValueError: ``state`` and ``value`` differ in length.
+        ValueError: The arrays differ in length.
     """
-    if value.shape[0] != state.shape[0]:
-        raise ValueError("low_pass_derivative_nb: state and value differ in length")
-    derivative = np.empty(state.shape[0])
-    for i in range(state.shape[0]):
-        filtered = state[i] + alpha * (value[i] - state[i])
-        derivative[i] = (filtered - state[i]) / dt
-        state[i] = filtered
-    return derivative
+    n = value.shape[0]
+    if previous.shape[0] != n or sample.shape[0] != n:
+        raise ValueError("low_pass_step_nb: value, previous and sample differ in length")
+    for i in range(n):
+        previous[i] = value[i]
+        value[i] = value[i] + alpha * (sample[i] - value[i])
 
 
 @numba.njit(cache=True)
@@ -263,6 +256,10 @@ def foot_box_proximity_nb(foot_xy: np.ndarray, box_positions: np.ndarray,
 class DerivativeFilter:
     """Causal derivative of a vector signal through a first-order low-pass [unit/s].
 
+    y ← y + α (x − y) with α = Δt / (τ + Δt), τ = 1 / (2π f_c), and the derivative
+    ẏ = (y − y_prev) / Δt of the last step, formed only when read: most readers need it on
+    few of the samples.
+
     Args:
         size: Length of the signal vector.
         cutoff_hz: Cut-off of the low-pass applied before differencing [Hz].
@@ -271,23 +268,27 @@ class DerivativeFilter:
     def __init__(self, size: int, cutoff_hz: float) -> None:
         self.tau = 1.0 / (2.0 * np.pi * cutoff_hz)
         self._value = np.zeros(size)
+        self._previous = np.zeros(size)
         self._time: float | None = None
-        self.derivative = np.zeros(size)
+        self._dt: float | None = None  # the last step [s]; None before the second sample
 
-    def update(self, t: float, value: np.ndarray) -> np.ndarray:
-        """Add a sample at time t [s]; return the current derivative estimate.
-
-        The estimate is a fresh array after each sample that moves time on (callers keep
-        views of it), the same one otherwise.
-        """
+    def update(self, t: float, value: np.ndarray) -> None:
+        """Add a sample at time t [s]; one that does not move time on changes nothing."""
         if self._time is None:
             self._value = np.array(value, float)
+            self._previous = np.empty_like(self._value)
         elif t > self._time:
             dt = t - self._time
-            self.derivative = low_pass_derivative_nb(self._value, value, dt / (self.tau + dt),
-                                                     dt)
+            low_pass_step_nb(self._value, self._previous, value, dt / (self.tau + dt))
+            self._dt = dt
         self._time = t
-        return self.derivative
+
+    @property
+    def derivative(self) -> np.ndarray:
+        """The derivative estimate after the last sample, a fresh array (zeros before two)."""
+        if self._dt is None:
+            return np.zeros(self._value.shape[0])
+        return (self._value - self._previous) / self._dt
 
 
 class RobotSignals(NamedTuple):
@@ -397,13 +398,13 @@ class OnlineEstimator:
             of the inverse-dynamics force when the signals carry one, else the paper's blend.
         """
         t = signals.t
-        acc = self._com_acc.update(t, signals.com_velocity)
-        box_acc = self._box_acc.update(t, box_velocities.reshape(-1)).reshape(-1, 3)
+        self._com_acc.update(t, signals.com_velocity)
+        self._box_acc.update(t, box_velocities.reshape(-1))
         if signals.foot_jacobian is not None and signals.pd_torque is not None:
             self.force_imp = impedance_force_nb(signals.foot_jacobian, signals.pd_torque)
         self.force_cm, self.force_paper = interaction_forces_nb(
             self._lip_stiffness, self.mass, GRAVITY, self.gamma, signals.com, signals.pivot_xy,
-            acc, self.force_imp)
+            self._com_acc.derivative, self.force_imp)
         if signals.foot_force is not None:
             self.force_id = -np.asarray(signals.foot_force, float)
             self.force = self.force_id
@@ -427,6 +428,7 @@ class OnlineEstimator:
             active = detector.update(t, signals.tracking_error, speed, distance)
             self.in_contact[i] = active
             if active:
+                box_acc = self._box_acc.derivative.reshape(-1, 3)
                 self.recorder.update(i, True, t, self.force_scale * self.force,
                                      box_velocities[i, :2], box_acc[i, :2])
             else:

@@ -105,6 +105,7 @@ class CassieBiped:
         self.frozen_rows[np.arange(4), index.spring_dofs] = 1.0
         self._touch = np.zeros(2)
         self._mass_matrix = np.zeros((nv, nv))
+        self._motor_jac = np.zeros((2, 3, _MOTORS_PER_LEG))
         if model.neq != 4 or np.any(model.eq_type != mujoco.mjtEq.mjEQ_CONNECT):
             raise RuntimeError("expected exactly the four Cassie connect equalities")
         if mujoco.mj_isSparse(model):
@@ -246,16 +247,16 @@ class CassieBiped:
         return self.swing_point[leg][:2] + _FOOT_FRONT_OFFSET * self.foot_line[leg][:2]
 
     def swing_motor_jacobian(self, leg: int) -> np.ndarray:
-        """Foot-point Jacobian w.r.t. the leg's motors (3, 5).
+        """Foot-point Jacobian w.r.t. the leg's motors (3, 5), a buffer refilled by each call.
 
         The knee column includes the tarsus it drives through the achilles rod, at the slope
         d tarsus / d knee of the rigid map.
         """
-        indices, rigid = self.index.legs[leg], self.rigid_map
-        return swing_motor_jacobian_nb(self.foot_jac_pos[leg], indices.motor_dofs,
-                                       indices.tarsus_dof,
-                                       float(self._state.qpos[indices.knee_qpos]), rigid.knee,
-                                       rigid.tarsus)
+        indices, rigid, out = self.index.legs[leg], self.rigid_map, self._motor_jac[leg]
+        swing_motor_jacobian_nb(self.foot_jac_pos[leg], indices.motor_dofs, indices.tarsus_dof,
+                                float(self._state.qpos[indices.knee_qpos]), rigid.knee,
+                                rigid.tarsus, out)
+        return out
 
     def mass_matrix(self) -> np.ndarray:
         """Joint-space inertia of the robot's dofs, from ``mj_fullM`` at the last update."""
@@ -277,8 +278,8 @@ class CassieBiped:
 
 @numba.njit(cache=True)
 def swing_motor_jacobian_nb(foot_jac: np.ndarray, motor_dofs: np.ndarray, tarsus_dof: int,
-                            knee: float, knee_table: np.ndarray,
-                            tarsus_table: np.ndarray) -> np.ndarray:
+                            knee: float, knee_table: np.ndarray, tarsus_table: np.ndarray,
+                            out: np.ndarray) -> None:
     """Foot-point Jacobian w.r.t. a leg's motors, the tarsus following the knee (3, 5).
 
     ``J_m = J[:, motors]`` with ``s J[:, tarsus]`` added to the knee column, s = d tarsus /
@@ -292,26 +293,26 @@ def swing_motor_jacobian_nb(foot_jac: np.ndarray, motor_dofs: np.ndarray, tarsus
         knee: Knee angle [rad].
         knee_table: Knee angles of the rigid map (m,) [rad], increasing.
         tarsus_table: Rigid tarsus angle at each (m,) [rad].
+        out: Receives J_m (3, 5).
 
     Raises:
         ValueError: Mismatched shapes or a dof outside the Jacobian.
     """
     n_dof = foot_jac.shape[1]
     if (foot_jac.shape[0] != 3 or knee_table.shape != tarsus_table.shape
-            or motor_dofs.shape[0] <= KNEE_MOTOR or not 0 <= tarsus_dof < n_dof):
+            or motor_dofs.shape[0] <= KNEE_MOTOR or not 0 <= tarsus_dof < n_dof
+            or out.shape != (3, motor_dofs.shape[0])):
         raise ValueError("swing_motor_jacobian_nb: mismatched shapes or dofs")
-    jac = np.empty((3, motor_dofs.shape[0]))
     for c in range(motor_dofs.shape[0]):
         dof = motor_dofs[c]
         if not 0 <= dof < n_dof:
             raise ValueError("swing_motor_jacobian_nb: motor dof outside the Jacobian")
         for r in range(3):
-            jac[r, c] = foot_jac[r, dof]
+            out[r, c] = foot_jac[r, dof]
     ends = np.interp(np.array([knee + _KNEE_STEP, knee - _KNEE_STEP]), knee_table, tarsus_table)
     slope = (ends[0] - ends[1]) / (2 * _KNEE_STEP)
     for r in range(3):
-        jac[r, KNEE_MOTOR] += slope * foot_jac[r, tarsus_dof]
-    return jac
+        out[r, KNEE_MOTOR] += slope * foot_jac[r, tarsus_dof]
 
 
 def _orthonormal_complement(axis: np.ndarray) -> np.ndarray:
