@@ -15,9 +15,11 @@ import numba
 import numpy as np
 from numba import types as nt
 
+from safewalk.kernel_types import F1, F8
+
 # The arrays the control tick checks: 1-D and 2-D, writable or read-only (perception's),
 # compiled eagerly at import (cached), so that no episode pays for compilation.
-_CHECKED = tuple(nt.Array(nt.float64, ndim, "C", readonly=readonly)
+_CHECKED = tuple(nt.Array(F8, ndim, "C", readonly=readonly)
                  for ndim in (1, 2) for readonly in (False, True))
 
 FAULT_LAYERS = ("physics", "perception", "navigation", "safety", "gait", "wbc")
@@ -69,7 +71,7 @@ def all_finite(values: np.ndarray) -> bool:
     return True
 
 
-@numba.njit((nt.float64[::1],), cache=True)
+@numba.njit((F1,), cache=True)
 def max_abs(values: np.ndarray) -> float:
     """The largest |v| over the entries of ``values`` (0 for none; a NaN entry gives NaN)."""
     out = 0.0

@@ -39,8 +39,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from numba import types as nt
 
+from safewalk.kernel_types import B1, BOOL, F1, F2, F8, I1, I8
 from safewalk.wbc.linalg import (
     cholesky_solve,
     full_row_rank_solve,
@@ -51,13 +51,6 @@ from safewalk.wbc.linalg import (
     rank_at,
     svd_compact,
 )
-
-# Argument types of the entry points the controller calls, compiled eagerly at import (and
-# cached), so that no compilation or cache load happens inside an episode.
-_F1 = nt.float64[::1]
-_F2 = nt.float64[:, ::1]
-_I1 = nt.int64[::1]
-_B1 = nt.boolean[::1]
 
 
 @numba.njit(cache=True)
@@ -195,8 +188,8 @@ def gravity_feedforward_nb(
     return tau
 
 
-@numba.njit((_F2, nt.int64, _F2, _F1, _F1, nt.float64, _F2, nt.boolean, _I1, _F1, _B1,
-             nt.float64, nt.int64), cache=True)
+@numba.njit((F2, I8, F2, F1, F1, F8, F2, BOOL, I1, F1, B1,
+             F8, I8), cache=True)
 def wbc_solve_nb(
     ik_constraints: np.ndarray,
     n_closure: int,
@@ -262,7 +255,7 @@ def wbc_solve_nb(
     return dq, qdot, rank, tau
 
 
-@numba.njit((_F1, _F1, _F1, _F1, nt.float64, _F1, _F1, _I1, _I1, _F1, _F1, _F1, _F1, _F1),
+@numba.njit((F1, F1, F1, F1, F8, F1, F1, I1, I1, F1, F1, F1, F1, F1),
             cache=True)
 def joint_pd_nb(
     kp: np.ndarray,

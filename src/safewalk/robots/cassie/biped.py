@@ -28,20 +28,22 @@ from safewalk.robots.cassie.constants import (
     FOOT_CENTRE_LOCAL,
     FOOT_HALF_LENGTH,
     FOOT_RADIUS,
-    KNEE_MOTOR,
     LEG_NAMES,
     TOE_MOTOR,
     TOUCH_THRESHOLD_N,
 )
 from safewalk.robots.cassie.index import CassieIndex
-from safewalk.robots.cassie.kernels import measured_state_nb, rigid_feet_nb, rigid_qpos_nb
+from safewalk.robots.cassie.kernels import (
+    measured_state_nb,
+    rigid_feet_nb,
+    rigid_qpos_nb,
+    swing_motor_jacobian_nb,
+)
 from safewalk.robots.cassie.rigid import RigidLegMap
 
 _MOTORS_PER_LEG = 5
 # Foot centre to the front end of the line foot along the foot line [m].
 _FOOT_FRONT_OFFSET = FOOT_HALF_LENGTH + FOOT_RADIUS
-# Knee step of the central difference of the rigid tarsus map [rad].
-_KNEE_STEP = 1e-4
 
 
 class CassieBiped:
@@ -103,6 +105,7 @@ class CassieBiped:
         self.frozen_rows[np.arange(4), index.spring_dofs] = 1.0
         self._touch = np.zeros(2)
         self._mass_matrix = np.zeros((nv, nv))
+        self._motor_jac = np.zeros((2, 3, _MOTORS_PER_LEG))
         if model.neq != 4 or np.any(model.eq_type != mujoco.mjtEq.mjEQ_CONNECT):
             raise RuntimeError("expected exactly the four Cassie connect equalities")
         if mujoco.mj_isSparse(model):
@@ -231,18 +234,16 @@ class CassieBiped:
         return self.swing_point[leg][:2] + _FOOT_FRONT_OFFSET * self.foot_line[leg][:2]
 
     def swing_motor_jacobian(self, leg: int) -> np.ndarray:
-        """Foot-point Jacobian w.r.t. the leg's motors (3, 5).
+        """Foot-point Jacobian w.r.t. the leg's motors (3, 5), a buffer refilled by each call.
 
         The knee column includes the tarsus it drives through the achilles rod, at the slope
         d tarsus / d knee of the rigid map.
         """
-        indices = self.index.legs[leg]
-        jac = self.foot_jac_pos[leg][:, indices.motor_dofs].copy()
-        knee = self._state.qpos[indices.knee_qpos]
-        slope = (self.rigid_map(knee + _KNEE_STEP) - self.rigid_map(knee - _KNEE_STEP)) / (
-            2 * _KNEE_STEP)
-        jac[:, KNEE_MOTOR] += slope * self.foot_jac_pos[leg][:, indices.tarsus_dof]
-        return jac
+        indices, rigid, out = self.index.legs[leg], self.rigid_map, self._motor_jac[leg]
+        swing_motor_jacobian_nb(self.foot_jac_pos[leg], indices.motor_dofs, indices.tarsus_dof,
+                                float(self._state.qpos[indices.knee_qpos]), rigid.knee,
+                                rigid.tarsus, out)
+        return out
 
     def mass_matrix(self) -> np.ndarray:
         """Joint-space inertia of the robot's dofs, from ``mj_fullM`` at the last update."""
@@ -260,4 +261,3 @@ class CassieBiped:
         if self._data is None:
             raise RuntimeError("CassieBiped.update must be called before reading the state")
         return self._data
-

@@ -72,10 +72,10 @@ class CassieIndex:
                 elif b1 == f"{side}-achilles-rod":
                     eqs["achilles"] = e
             legs.append(LegIndex(
-                motor_dofs=np.array([j.dofadr[0] for j in jnt]),
-                motor_qpos=np.array([j.qposadr[0] for j in jnt]),
-                spring_dofs=np.array([j.dofadr[0] for j in spr]),
-                spring_qpos=np.array([j.qposadr[0] for j in spr]),
+                motor_dofs=np.array([j.dofadr[0] for j in jnt], dtype=np.int64),
+                motor_qpos=np.array([j.qposadr[0] for j in jnt], dtype=np.int64),
+                spring_dofs=np.array([j.dofadr[0] for j in spr], dtype=np.int64),
+                spring_qpos=np.array([j.qposadr[0] for j in spr], dtype=np.int64),
                 knee_qpos=int(model.joint(f"{side}-knee").qposadr[0]),
                 tarsus_qpos=int(model.joint(f"{side}-tarsus").qposadr[0]),
                 tarsus_dof=int(model.joint(f"{side}-tarsus").dofadr[0]),

@@ -13,12 +13,12 @@ import math
 
 import numba
 import numpy as np
-from numba import types as nt
 
-# Argument types, compiled eagerly at import (cached), so no episode pays for compilation.
-_F1 = nt.float64[::1]
-_F2 = nt.float64[:, ::1]
-_I1 = nt.int64[::1]
+from safewalk.kernel_types import F1, F2, F8, I1, I8
+from safewalk.robots.cassie.constants import KNEE_MOTOR
+
+# Half-width of the central difference of the rigid map in the swing motor Jacobian [rad].
+_KNEE_STEP = 1e-4
 
 
 @numba.njit(cache=True)
@@ -30,8 +30,8 @@ def _point(xpos: np.ndarray, xmat: np.ndarray, body: int, local: np.ndarray,
                   + xmat[body, 3 * i + 2] * local[2])
 
 
-@numba.njit((_F2, _F2, _F2, _F2, _F2, _F1, nt.int64, _I1, _I1, _I1, _F1, _I1, _I1, _I1, _F1,
-             _F1, _F2, _I1, _F2, _F2, _F2, _F2, _F1, _F1), cache=True)
+@numba.njit((F2, F2, F2, F2, F2, F1, I8, I1, I1, I1, F1, I1, I1, I1, F1,
+             F1, F2, I1, F2, F2, F2, F2, F1, F1), cache=True)
 def measured_state_nb(
     xpos: np.ndarray, xmat: np.ndarray, xanchor: np.ndarray, xaxis: np.ndarray,
     geom_xmat: np.ndarray, efc_j: np.ndarray, nv: int, feet: np.ndarray, foot_joints: np.ndarray,
@@ -116,7 +116,7 @@ def measured_state_nb(
             holonomic[5 * k + 4, c] = f0 * r0 + f1 * r1 + f2 * r2
 
 
-@numba.njit((_F1, _I1, _I1, _I1, _F1, _F1, _F1), cache=True)
+@numba.njit((F1, I1, I1, I1, F1, F1, F1), cache=True)
 def rigid_qpos_nb(qpos: np.ndarray, spring_qpos: np.ndarray, knee_qpos: np.ndarray,
                   tarsus_qpos: np.ndarray, knee_table: np.ndarray, tarsus_table: np.ndarray,
                   out: np.ndarray) -> None:
@@ -138,7 +138,7 @@ def rigid_qpos_nb(qpos: np.ndarray, spring_qpos: np.ndarray, knee_qpos: np.ndarr
         out[tarsus_qpos[k]] = np.interp(qpos[knee_qpos[k]], knee_table, tarsus_table)
 
 
-@numba.njit((_F2, _F2, _F2, _I1, _F1, _F2, _F2), cache=True)
+@numba.njit((F2, F2, F2, I1, F1, F2, F2), cache=True)
 def rigid_feet_nb(xpos: np.ndarray, xmat: np.ndarray, xquat: np.ndarray, feet: np.ndarray,
                   foot_centre: np.ndarray, swing_point: np.ndarray,
                   swing_quat: np.ndarray) -> None:
@@ -147,3 +147,42 @@ def rigid_feet_nb(xpos: np.ndarray, xmat: np.ndarray, xquat: np.ndarray, feet: n
         _point(xpos, xmat, feet[k], foot_centre, swing_point[k])
         for i in range(4):
             swing_quat[k, i] = xquat[feet[k], i]
+
+
+@numba.njit((F2, I1, I8, F8, F1, F1, F2), cache=True)
+def swing_motor_jacobian_nb(foot_jac: np.ndarray, motor_dofs: np.ndarray, tarsus_dof: int,
+                            knee: float, knee_table: np.ndarray, tarsus_table: np.ndarray,
+                            out: np.ndarray) -> None:
+    """Foot-point Jacobian w.r.t. a leg's motors, the tarsus following the knee (3, 5).
+
+    ``J_m = J[:, motors]`` with ``s J[:, tarsus]`` added to the knee column, s = d tarsus /
+    d knee of the rigid map (tabulated, interpolated linearly as ``np.interp`` does) by the
+    central difference (τ(k + h) − τ(k − h)) / 2h, h = 1e-4 rad.
+
+    Args:
+        foot_jac: Position Jacobian of the foot point (3, nv).
+        motor_dofs: Dof of each of the leg's motors (5,), the knee at ``KNEE_MOTOR``.
+        tarsus_dof: Dof of the leg's tarsus.
+        knee: Knee angle [rad].
+        knee_table: Knee angles of the rigid map (m,) [rad], increasing.
+        tarsus_table: Rigid tarsus angle at each (m,) [rad].
+        out: Receives J_m (3, 5).
+
+    Raises:
+        ValueError: Mismatched shapes or a dof outside the Jacobian.
+    """
+    n_dof = foot_jac.shape[1]
+    if (foot_jac.shape[0] != 3 or knee_table.shape != tarsus_table.shape
+            or motor_dofs.shape[0] <= KNEE_MOTOR or not 0 <= tarsus_dof < n_dof
+            or out.shape != (3, motor_dofs.shape[0])):
+        raise ValueError("swing_motor_jacobian_nb: mismatched shapes or dofs")
+    for c in range(motor_dofs.shape[0]):
+        dof = motor_dofs[c]
+        if not 0 <= dof < n_dof:
+            raise ValueError("swing_motor_jacobian_nb: motor dof outside the Jacobian")
+        for r in range(3):
+            out[r, c] = foot_jac[r, dof]
+    ends = np.interp(np.array([knee + _KNEE_STEP, knee - _KNEE_STEP]), knee_table, tarsus_table)
+    slope = (ends[0] - ends[1]) / (2 * _KNEE_STEP)
+    for r in range(3):
+        out[r, KNEE_MOTOR] += slope * foot_jac[r, tarsus_dof]
