@@ -214,25 +214,3 @@ def test_wbc_solve_matches_parts_and_reference(n_contact, k, ff_rows, extends):
     assert rank == ref.rank
     np.testing.assert_allclose(tau, tau_ref, atol=1e-9)
     assert tau[4] == 0.0
-
-
-def test_joint_pd_is_the_clipped_discrete_law_on_the_full_state():
-    rng = np.random.default_rng(11)
-    nu, nq, nv = 10, 35, 32
-    qpos, qvel = rng.normal(size=nq), rng.normal(size=nv)
-    motor_qpos = np.sort(rng.choice(nq, nu, replace=False)).astype(np.int64)
-    motor_dofs = np.sort(rng.choice(nv, nu, replace=False)).astype(np.int64)
-    kp, kd = rng.uniform(0, 1500, nu), rng.uniform(0, 60, nu)
-    q_des, qdot_des, tau_ff = rng.normal(size=nu), rng.normal(size=nu), rng.normal(size=nu) * 50
-    gear = np.array([25, 25, 16, 16, 50] * 2, float)
-    ctrl_max = np.array([4.5, 4.5, 12.2, 12.2, 0.9] * 2)
-    ctrl, tau = np.zeros(nu), np.zeros(nu)
-    saturated = nb.joint_pd_nb(kp, kd, q_des, qdot_des, 5e-4, qpos, qvel, motor_qpos,
-                               motor_dofs, tau_ff, gear, ctrl_max, ctrl, tau)
-    torque = (kp * (q_des + qdot_des * 5e-4 - qpos[motor_qpos]) + kd * (qdot_des - qvel[motor_dofs])
-              + tau_ff)
-    expected = np.clip(torque / gear, -ctrl_max, ctrl_max)
-    np.testing.assert_allclose(ctrl, expected, rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(tau, expected * gear, rtol=1e-14, atol=1e-12)
-    assert saturated == bool(np.any(np.abs(torque / gear) > ctrl_max))
-    assert saturated  # these gains saturate some motor: the flag is exercised

@@ -149,9 +149,11 @@ def test_the_controller_never_reads_a_box_mass():
     mujoco.mj_forward(scene.model, data)
     mujoco.mj_step1(scene.model, data)
     controller.reset(data)
-    for _ in range(4000):  # 2 s: the shift, the first steps, perception and probing begin
-        controller.step(data)
+    for _ in range(4000 // controller.control_every):  # 2 s: shift, steps, probing begins
+        controller.tick(data)
         mujoco.mj_step2(scene.model, data)
+        mujoco.mj_step(scene.model, data, controller.control_every - 1)
+        controller.read_motors(data)
         mujoco.mj_step1(scene.model, data)
     assert controller.record.probing and controller.record.command.source == "probe"
 

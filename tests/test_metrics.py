@@ -71,9 +71,9 @@ def test_record_work_happens_once_per_record(scene):
     first, second = record(1, True, dob=(0.01, 0.03)), record(2, False, dob=(0.05, -0.02))
     tau = np.zeros(scene.model.nu)
     for tick in range(1, 6):
-        account.update(tick, first, tau, False, np.zeros(3))
+        account.update(tick, 1, first, tau, False, np.zeros(3))
     for tick in range(6, 9):
-        account.update(tick, second, tau, tick == 7, np.zeros(3))
+        account.update(tick, 1, second, tau, tick == 7, np.zeros(3))
     metrics = account.metrics
     # One footstep per record whose step count moved, not one per simulation step.
     assert metrics.step_lengths_x == [0.1, 0.2]
@@ -92,7 +92,7 @@ def test_barrier_minima_follow_the_pelvis_every_step_per_phase(scene):
     for tick, (rec, distance) in enumerate([(probing, 1.0), (probing, 0.3), (walking, 0.8),
                                             (walking, 0.9)], start=1):
         data.qpos[0:2] = box_a - [distance, 0.0]
-        account.update(tick, rec, tau, False, np.zeros(3))
+        account.update(tick, 1, rec, tau, False, np.zeros(3))
     metrics = account.metrics
     assert metrics.min_h_probing["a"] == pytest.approx(0.3 ** 2 - 0.5)
     assert metrics.min_h["a"] == pytest.approx(0.8 ** 2 - 0.5)
@@ -105,12 +105,25 @@ def test_the_goal_is_reached_at_the_tolerance_and_not_beyond(scene):
     rec, tau = record(0, False), np.zeros(scene.model.nu)
     data.qpos[0:2] = [3.0, 4.0 + 1e-9]  # 5 + 8e-10 m: within the scalar slack, still out
     data.time = 1.0
-    account.update(1, rec, tau, False, np.zeros(3))
+    account.update(1, 1, rec, tau, False, np.zeros(3))
     assert account.metrics.reached_time is None
     data.qpos[0:2] = [3.0, 4.0]  # exactly at the tolerance
     data.time = 2.0
-    account.update(2, rec, tau, False, np.zeros(3))
+    account.update(2, 1, rec, tau, False, np.zeros(3))
     data.qpos[0:2] = [0.0, 0.0]
     data.time = 3.0
-    account.update(3, rec, tau, False, np.zeros(3))
+    account.update(3, 1, rec, tau, False, np.zeros(3))
     assert account.metrics.reached_time == 2.0
+
+
+def test_a_log_row_per_log_period_whatever_the_steps_per_tick(scene):
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_forward(scene.model, data)
+    account = EpisodeAccount(scene, data, np.array([0.0, 0.0]), 5.0, [0.5, 0.5], [0.2, 0.2],
+                             [0.3, 0.3], log_every=20)
+    rec, tau = record(1, False), np.zeros(scene.model.nu)
+    for last in range(3, 80, 4):  # ticks of 4 steps: steps 0–3, 4–7, …, 76–79
+        account.update(last, 4, rec, tau, False, np.zeros(3))
+    # Steps 0, 20, 40 and 60 start log periods; the ticks holding them (last steps 3, 23, 43,
+    # 63) write the rows.
+    assert len(account.log["t"]) == 4

@@ -19,6 +19,7 @@ from safewalk.gait.scheduler import GaitScheduler
 from safewalk.gait.stepping import SteppingLaw
 from safewalk.geometry import HeadingFrame
 from safewalk.methods import MethodSpec
+from safewalk.robots.servos import PdServos
 from safewalk.safety.cbf import footprint_radius
 from safewalk.safety.planner import SafetyPlanner
 from safewalk.scenario import Scenario
@@ -95,6 +96,7 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
         probing=probing, safety_filter=cfg.safety.filter if safety is not None else None,
         planner_margins=tuple(safety.margins) if safety is not None else None,
         dob=stepping.dob, control_hz=cfg.rates.planner_hz, pd_hz=cfg.rates.pd_hz)
-    return WalkingController(robot, frame, gait, stepping, wbc, behaviour, interaction,
+    servos = PdServos(scene.model, robot.gear, robot.ctrl_max)
+    return WalkingController(robot, servos, frame, gait, stepping, wbc, behaviour, interaction,
                              perception, composition,
                              round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt)

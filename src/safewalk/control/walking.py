@@ -1,13 +1,15 @@
 """The walking controller: a composer that schedules its stages, nothing more.
 
-One ``WalkingController`` drives a robot in a scene. Call order per simulation step (the
+One ``WalkingController`` drives a robot in a scene. Call order per control tick (the
 controller sees the current kinematics with no second forward pass): ``mj_step1`` →
-``controller.step(data)`` (writes ``data.ctrl``) → ``mj_step2``.
+``controller.tick(data)`` (commands the servos) → ``mj_step2`` and ``control_every − 1`` more
+simulation steps → ``controller.read_motors(data)``.
 
 Rates: the joint PD runs every simulation step on the motors' measured state, tracking
-q^d + q̇^d (t − t_tick) with the feed-forward torque, clipped at the motor limits; the control
-tick runs every ``control_every`` simulation steps. A control tick, in order, each arrow a
-boundary where the values handed on are checked finite (``safewalk.faults``):
+q^d + q̇^d (t − t_tick) with the feed-forward torque, clipped at the motor limits, inside
+MuJoCo's actuators (``safewalk.robots.servos``); the control tick runs every
+``control_every`` simulation steps. A control tick, in order, each arrow a boundary where the
+values handed on are checked finite (``safewalk.faults``):
 
     robot state (Biped.update)
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
@@ -37,15 +39,16 @@ from safewalk.gait.scheduler import GaitScheduler
 from safewalk.gait.stepping import SteppingLaw, StepPlan
 from safewalk.geometry import HeadingFrame
 from safewalk.percepts import BoxView
-from safewalk.wbc.kernels import joint_pd_nb
+from safewalk.robots.servos import PdServos
 from safewalk.wbc.whole_body import JointTargets, WholeBodyController
 
 
 class WalkingController:
-    """Schedules the stages of a control tick and runs the joint PD every simulation step.
+    """Schedules the stages of a control tick and commands the joint PD servos.
 
     Args:
         robot: The robot.
+        servos: Its motors as joint PD servos.
         frame: The heading frame.
         gait: Shift, step timing, touchdown and swing path.
         stepping: The H-LIP stepping law.
@@ -58,17 +61,18 @@ class WalkingController:
         sim_dt: Simulation step [s].
 
     Attributes:
-        tau: Joint torques applied this simulation step (nu,) [N·m].
-        saturated: Whether a motor command was clipped this simulation step.
+        tau: Joint torques of the last completed simulation step (nu,) [N·m].
+        saturated: Whether a motor was at its limit in that step.
         record: The last control tick's record (None before the first).
     """
 
-    def __init__(self, robot: Biped, frame: HeadingFrame, gait: GaitScheduler,
+    def __init__(self, robot: Biped, servos: PdServos, frame: HeadingFrame, gait: GaitScheduler,
                  stepping: SteppingLaw, wbc: WholeBodyController, behaviour: Behaviour,
                  interaction: InteractionSensing | None,
                  perception: Callable[[mujoco.MjData], BoxView] | None,
                  composition: Composition, control_every: int, sim_dt: float) -> None:
         self.robot = robot
+        self.servos = servos
         self.frame = frame
         self.gait = gait
         self.stepping = stepping
@@ -79,18 +83,23 @@ class WalkingController:
         self.composition = composition
         self.control_every = control_every
         self.control_dt = control_every * sim_dt
-        self.tau = np.zeros(robot.nu)
-        self.saturated = False
         self.record: TickRecord | None = None
         self._targets: JointTargets | None = None
         self._command: VelocityCommand = REST
         self._data: mujoco.MjData | None = None
-        self._t_tick = 0.0
-        self._tick = 0
+
+    @property
+    def tau(self) -> np.ndarray:
+        """Joint torques of the last completed simulation step (nu,) [N·m]."""
+        return self.servos.tau
+
+    @property
+    def saturated(self) -> bool:
+        """Whether a motor was at its limit in the last completed simulation step."""
+        return self.servos.saturated
 
     def reset(self, data: mujoco.MjData) -> None:
         """Start from the current (standing, double-support) state."""
-        self._tick = 0
         robot = self.robot
         robot.update(data)
         self.stepping.reset()
@@ -98,21 +107,15 @@ class WalkingController:
         self.behaviour.reset(self.gait.walk_start_time, robot.pelvis_xy)
         self._command = REST
 
-    def step(self, data: mujoco.MjData) -> None:
-        """One simulation step: a control tick every ``control_every`` steps, the PD always."""
-        if self._tick % self.control_every == 0:
-            self.tick(data)
-            self._t_tick = data.time
-        self._tick += 1
-        self.actuate(data)
+    def read_motors(self, data: mujoco.MjData) -> None:
+        """Take in the torques the servos applied in the last completed simulation step."""
+        self.servos.read(data)
 
-    def actuate(self, data: mujoco.MjData) -> None:
-        """Joint PD on the motors' measured state, clipped at the motor limits (``data.ctrl``)."""
-        targets, robot = self._targets, self.robot
-        self.saturated = joint_pd_nb(
-            targets.kp, targets.kd, targets.q_des, targets.qdot_des, data.time - self._t_tick,
-            data.qpos, data.qvel, robot.motor_qpos, robot.motor_dofs, targets.tau_ff,
-            robot.gear, robot.ctrl_max, data.ctrl, self.tau)
+    def _command_servos(self, data: mujoco.MjData) -> None:
+        """Hand the tick's joint targets to the PD servos, for the steps until the next tick."""
+        targets = self._targets
+        self.servos.command(data, targets.kp, targets.kd, targets.q_des, targets.qdot_des,
+                            targets.tau_ff)
 
     def report(self) -> InteractionReport | None:
         """What the interaction stage learnt (None without probing); call after the episode."""
@@ -145,6 +148,7 @@ class WalkingController:
             self.robot.com.copy(), self._command, step, self._targets,
             interaction.snapshot() if interaction is not None else None,
             self.stepping.dob_estimate, self.behaviour.probing, self.behaviour.probe_done_time)
+        self._command_servos(data)
 
     def _set_targets(self, targets: JointTargets) -> None:
         require_finite("wbc", "IK joint targets [rad]", targets.q_des)

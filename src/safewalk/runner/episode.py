@@ -1,7 +1,11 @@
 """Closed-loop episodes: build the scene, step physics and controller, detect falls, write results.
 
-``run_episode`` is what ``safewalk run`` calls. Each simulation step is
-``mj_step1`` → pushes and controller → ``mj_step2``. The run ends at the scenario's duration or
+``run_episode`` is what ``safewalk run`` calls. Each control tick is ``mj_step1`` → pushes and
+controller (which commands the joint PD servos) → ``mj_step2`` and the tick's remaining
+simulation steps in one ``mj_step`` call (each step on its own when a push is on, so that the
+push starts and ends on its own step). The metrics, the fall and divergence checks and the
+``on_step`` callback run once per control tick (every 2 ms by default): the torque and barrier
+metrics are those of the tick's last step. The run ends at the scenario's duration or
 earlier with a status: ``fell`` (pelvis below ``FALL_HEIGHT`` or a robot geom other than a foot
 touching the floor), ``diverged`` (the simulation blew up: a non-finite or exploding state, or
 MuJoCo flagged a bad state and reset it; or a controller layer produced a non-finite value, a
@@ -41,8 +45,6 @@ from safewalk.world.truth import FLOOR_GEOM
 
 FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
-# Falls and divergence are checked every CHECK_EVERY simulation steps (5 ms at 2 kHz).
-CHECK_EVERY = 10
 # MuJoCo's warnings that mean the simulation became invalid. On a bad acceleration MuJoCo
 # resets the state to the model's default pose and goes on, so a finite state alone is no proof.
 _BAD_STATE_WARNINGS = {
@@ -125,11 +127,14 @@ class Episode:
         self._non_foot[layout.robot_geoms] = True
         self._non_foot[layout.foot_geoms] = False
         self._floor = self.model.geom(FLOOR_GEOM).id
-        # Called with the data after every step (kinematics computed), e.g. a video recorder.
+        # Called with the data after every control tick (kinematics computed), e.g. a video
+        # recorder.
         self.on_step: Callable[[mujoco.MjData], None] | None = None
-        # The two halves of a physics step, as attributes so that a profiler can time them.
+        # The two halves of a physics step and whole steps, as attributes so that a profiler
+        # can time them.
         self._step1 = mujoco.mj_step1
         self._step2 = mujoco.mj_step2
+        self._steps = mujoco.mj_step
 
     @property
     def metrics(self) -> Any:
@@ -177,7 +182,8 @@ class Episode:
         """Simulate to the end or to a terminal event; return the summary dict."""
         m, d, ctrl, account = self.model, self.data, self.controller, self.account
         scenario = self.scenario
-        n_ticks = round(scenario.duration_s / m.opt.timestep)
+        n_steps = round(scenario.duration_s / m.opt.timestep)
+        every = ctrl.control_every
         pelvis = self.scene.layout.pelvis_body
         stop_after = scenario.stop_after_goal_s
         bar = None
@@ -193,41 +199,51 @@ class Episode:
         # MuJoCo's own warnings go to the log, not to stdout and MUJOCO_LOG.TXT in the cwd.
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(lambda text: _LOG.warning("MuJoCo: %s", text.strip()))
-        step1, step2 = self._step1, self._step2
+        step1, step2, steps = self._step1, self._step2, self._steps
         step1(m, d)
         ctrl.reset(d)
         on_step = self.on_step
+        pushes = bool(scenario.pushes)
         try:
             push = _NO_PUSH
-            for tick in range(n_ticks):
-                if scenario.pushes:
+            for first in range(0, n_steps, every):
+                chunk = min(every, n_steps - first)
+                if pushes:
                     push = self._push_force(d.time)
                     d.xfrc_applied[pelvis, :3] = push
-                ctrl.step(d)
+                ctrl.tick(d)
                 step2(m, d)
-                account.update(tick, ctrl.record, ctrl.tau, ctrl.saturated, push)
+                if pushes:
+                    for _ in range(chunk - 1):
+                        push = self._push_force(d.time)
+                        d.xfrc_applied[pelvis, :3] = push
+                        steps(m, d)
+                elif chunk > 1:
+                    steps(m, d, chunk - 1)
+                ctrl.read_motors(d)
+                tick = first + chunk - 1  # the index of the tick's last simulation step
+                account.update(tick, chunk, ctrl.record, ctrl.tau, ctrl.saturated, push)
                 reached = account.metrics.reached_time
                 if stop_after is not None and reached is not None and (
                         d.time >= reached + stop_after):
                     break
-                if tick % CHECK_EVERY == 0:
-                    reason = self._divergence()
-                    if reason:
-                        status = "diverged"
-                        # After a MuJoCo reset d.time restarted: report the last good check.
-                        fault = {"layer": "physics", "time_s": max(float(d.time), checked),
-                                 "message": reason}
-                        break
-                    reason = self._fall_reason()
-                    if reason:
-                        status = "fell"
-                        break
-                    checked = float(d.time)
+                reason = self._divergence()
+                if reason:
+                    status = "diverged"
+                    # After a MuJoCo reset d.time restarted: report the last good check.
+                    fault = {"layer": "physics", "time_s": max(float(d.time), checked),
+                             "message": reason}
+                    break
+                reason = self._fall_reason()
+                if reason:
+                    status = "fell"
+                    break
+                checked = float(d.time)
                 step1(m, d)
                 if on_step is not None:
                     # After mj_step1, so xpos/xmat match the new qpos (what a renderer draws).
                     on_step(d)
-                if bar is not None and tick % 2000 == 0:
+                if bar is not None and tick // 2000 != (first - 1) // 2000:
                     bar.n = round(d.time, 2)
                     bar.refresh()
         except ControlFault as err:

@@ -207,16 +207,20 @@ class EpisodeAccount:
         self._plan = None
         self._step_count = 0
 
-    def update(self, tick: int, record: TickRecord, tau: NDArray[np.float64], saturated: bool,
-               push: NDArray[np.float64]) -> None:
-        """Account for the simulation step ``tick`` that just completed.
+    def update(self, tick: int, steps: int, record: TickRecord, tau: NDArray[np.float64],
+               saturated: bool, push: NDArray[np.float64]) -> None:
+        """Account for a control tick's ``steps`` simulation steps, the last ``tick``.
+
+        The per-step metrics are sampled at the tick's last step; a log row is written when
+        the tick covers a multiple of ``log_every``.
 
         Args:
-            tick: Index of the step.
+            tick: Index of the tick's last simulation step.
+            steps: Simulation steps in the tick.
             record: The controller's latest control-tick record.
-            tau: Joint torques applied in the step [N·m].
-            saturated: Whether a motor command was clipped in the step.
-            push: External force on the pelvis in the step, world (3,) [N].
+            tau: Joint torques applied in the last step [N·m].
+            saturated: Whether a motor was at its limit in the last step.
+            push: External force on the pelvis in the last step, world (3,) [N].
         """
         metrics = self.metrics
         metrics.ticks += 1
@@ -232,7 +236,7 @@ class EpisodeAccount:
         if (metrics.reached_time is None and goal_sq <= self._near_goal_sq
                 and np.linalg.norm(self._qpos[0:2] - self.goal) <= self.goal_tolerance):
             metrics.reached_time = float(self.data.time)
-        if tick % self.log_every == 0:
+        if tick // self.log_every != (tick - steps) // self.log_every:
             self._log(record, tau, push, record.probing)
 
     def _new_record(self, record: TickRecord) -> None:

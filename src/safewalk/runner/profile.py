@@ -22,7 +22,8 @@ LOOP = "runner loop"
 
 # Stage → (object path from the episode, method names). Order is the report's order.
 STAGES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("physics", "", ("_step1", "_step2")),
+    # The joint PD runs inside the physics step (safewalk.robots.servos).
+    ("physics and joint PD", "", ("_step1", "_step2", "_steps")),
     ("robot state", "controller.robot", ("update",)),
     ("perception", "controller", ("_perceive",)),
     ("estimation", "controller.interaction", ("update", "finish_box")),
@@ -33,7 +34,7 @@ STAGES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
      ("advance", "switch_stance", "start_swing", "swing_reference", "shift_reference")),
     ("whole-body solve", "controller.wbc", ("single_support", "double_support")),
     ("control tick glue", "controller", ("tick",)),
-    ("joint PD", "controller", ("actuate",)),
+    ("servo commands", "controller", ("_command_servos", "read_motors")),
     ("metrics and logging", "account", ("update",)),
     ("fall and divergence checks", "", ("_divergence", "_fall_reason")),
 )

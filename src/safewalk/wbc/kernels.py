@@ -27,8 +27,8 @@ from the on-disk cache gave results a few ulps apart, and runs stopped being bit
 across processes (``tests/test_runner_determinism.py``). Plain IEEE arithmetic rounds the same
 whatever the compilation context.
 
-All kernels use ``cache=True``. The two the controller calls, :func:`wbc_solve_nb` and
-:func:`joint_pd_nb`, carry their argument types and compile at import (the first import in a
+All kernels use ``cache=True``. The one the controller calls, :func:`wbc_solve_nb`, carries
+its argument types (``safewalk.kernel_types``) and compiles at import (the first import in a
 fresh environment takes seconds, see ``benchmarks/bench_kernels.py``; later ones load the
 cache in a fraction of that), so no episode ever pays for compilation. The cache lives in
 ``__pycache__`` next to this file, or, for a read-only install, in numba's user cache directory
@@ -253,63 +253,3 @@ def wbc_solve_nb(
         ff_basis = nullspace_reduce_nb(closure_basis, ff_rows)
     tau = gravity_feedforward_nb(ff_basis, motor_dofs, bias[:n_dofs], passive_mask, ff_rcond)
     return dq, qdot, rank, tau
-
-
-@numba.njit((F1, F1, F1, F1, F8, F1, F1, I1, I1, F1, F1, F1, F1, F1),
-            cache=True)
-def joint_pd_nb(
-    kp: np.ndarray,
-    kd: np.ndarray,
-    q_des: np.ndarray,
-    qdot_des: np.ndarray,
-    elapsed: float,
-    qpos: np.ndarray,
-    qvel: np.ndarray,
-    motor_qpos: np.ndarray,
-    motor_dofs: np.ndarray,
-    tau_ff: np.ndarray,
-    gear: np.ndarray,
-    ctrl_max: np.ndarray,
-    ctrl: np.ndarray,
-    tau: np.ndarray,
-) -> bool:
-    """Joint PD with feed-forward, converted to motor commands and clipped (every sim step).
-
-    τ = K_p (qᵈ + q̇ᵈ t_e − q) + K_d (q̇ᵈ − q̇) + τ_ff, with t_e the time since the control tick
-    set qᵈ (the PD holds the tick's reference moving at q̇ᵈ in between); then
-    ctrl = clip(τ / gear, ±ctrl_max) and the applied joint torque gear × ctrl. The motors'
-    angles and rates are read from the full state through their addresses (no gathered copies).
-
-    Args:
-        kp: Joint stiffness (nu,) [N·m/rad].
-        kd: Joint damping (nu,) [N·m·s/rad].
-        q_des: Position reference (nu,) [rad].
-        qdot_des: Velocity reference (nu,) [rad/s].
-        elapsed: Time since the control tick [s].
-        qpos: The configuration (MjData.qpos).
-        qvel: The velocities (MjData.qvel).
-        motor_qpos: qpos address of each motor joint (nu,).
-        motor_dofs: dof address of each motor joint (nu,).
-        tau_ff: Feed-forward joint torque (nu,) [N·m].
-        gear: Actuator gear ratios (nu,).
-        ctrl_max: Motor command limits (nu,) [N·m motor side].
-        ctrl: Output motor commands (nu,), written in place.
-        tau: Output applied joint torques (nu,) [N·m], written in place.
-
-    Returns:
-        Whether any command was clipped.
-    """
-    saturated = False
-    for i in range(q_des.shape[0]):
-        torque = (kp[i] * (q_des[i] + qdot_des[i] * elapsed - qpos[motor_qpos[i]])
-                  + kd[i] * (qdot_des[i] - qvel[motor_dofs[i]]) + tau_ff[i])
-        command = torque / gear[i]
-        if command > ctrl_max[i]:
-            command = ctrl_max[i]
-            saturated = True
-        elif command < -ctrl_max[i]:
-            command = -ctrl_max[i]
-            saturated = True
-        ctrl[i] = command
-        tau[i] = command * gear[i]
-    return saturated

@@ -17,6 +17,7 @@ import numpy as np
 from safewalk.biped import Biped
 from safewalk.geometry import yaw_quat
 from safewalk.robots import DEFAULT_ROBOT, RobotLayout, RobotModel, robot_model
+from safewalk.robots.servos import make_pd_servos
 from safewalk.scenario import Obstacle
 
 OFFSCREEN_SIZE = (1280, 720)
@@ -100,6 +101,8 @@ def build_scene(boxes: Sequence[BoxSpec] = (), timestep: float = 0.0005,
     """
     entry = robot_model(robot)
     spec = entry.scene_spec()
+    # The joint PD runs inside the motors' actuators (safewalk.robots.servos).
+    make_pd_servos(spec)
     spec.option.timestep = timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.visual.global_.offwidth, spec.visual.global_.offheight = OFFSCREEN_SIZE

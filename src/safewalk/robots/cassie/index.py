@@ -93,7 +93,10 @@ class CassieIndex:
         if not np.array_equal(act_dofs, self.motor_dofs):
             raise RuntimeError("actuator order does not match the motor joint order")
         self.gear = model.actuator_gear[:, 0].copy()
-        self.ctrl_max = model.actuator_ctrlrange[:, 1].copy()
+        # Motor-side limits: the model's ctrlrange, or the force range it becomes when the
+        # motors are PD servos (safewalk.robots.servos).
+        self.ctrl_max = np.where(model.actuator_forcelimited, model.actuator_forcerange[:, 1],
+                                 model.actuator_ctrlrange[:, 1])
         self.torque_max = self.gear * self.ctrl_max  # joint-side limits [N·m]
         self.robot_geoms = np.array(
             [g for g in range(model.ngeom) if model.geom_bodyid[g] in self.robot_bodies]
