@@ -132,6 +132,22 @@ def test_model_not_found_is_exit_1(capsys, fake_runner, monkeypatch):
     assert "MENAGERIE_ROOT" in line
 
 
+def test_missing_model_under_a_relative_root_is_one_line_naming_the_folder(
+        capsys, fake_runner, monkeypatch, tmp_path):
+    from safewalk.robots.cassie.model import cassie_dir
+
+    tmp_path = tmp_path.resolve()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MENAGERIE_ROOT", "menagerie")
+    # The real model lookup behind the fake runner: no simulation, only the folder search.
+    monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode",
+                        lambda scenario, **kwargs: cassie_dir())
+    line = one_error_line(capsys, 1, ["run", "flat"])
+    assert line.startswith("safewalk: error: cannot start the simulation: cannot load the Cassie "
+                           f"model: no folder 'agility_cassie/' in {tmp_path / 'menagerie'} "
+                           "(from MENAGERIE_ROOT=menagerie);")
+
+
 def test_missing_runner_is_exit_1(capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "safewalk.runner", None)
     assert "cannot start" in one_error_line(capsys, 1, ["run", "flat"])

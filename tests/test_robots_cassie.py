@@ -1,12 +1,15 @@
 """CassieBiped: Jacobians against finite differences, loop rows, the projection IK on the real
-model, the rigid leg map; and the registry entry."""
+model, the rigid leg map; the registry entry; and where the model is found (MENAGERIE_ROOT)."""
+
+import os
 
 import mujoco
 import numpy as np
 import pytest
 
 from safewalk.robots import ROBOTS
-from safewalk.robots.cassie import CassieBiped
+from safewalk.robots.cassie import CassieBiped, ModelNotFoundError
+from safewalk.robots.cassie.model import cassie_dir, menagerie_root
 from safewalk.wbc.tasks import quat_error_nb
 from safewalk.world.scene import build_scene
 from wbc_reference import nullspace_basis, projected_ik
@@ -176,3 +179,29 @@ def test_the_registry_holds_cassie_and_its_layout_matches_the_biped():
     assert biped.passive_motors(1).sum() == 1 and biped.passive_motors(1)[9]
     assert not biped.passive_motors(None).any()
     assert [biped.leg_motors(leg) for leg in (0, 1)] == [slice(0, 5), slice(5, 10)]
+
+
+def test_a_relative_menagerie_root_is_resolved_to_an_absolute_folder(monkeypatch, tmp_path):
+    shared = menagerie_root()
+    if shared is None:
+        pytest.skip("MENAGERIE_ROOT is unset: the model comes from the download cache")
+    tmp_path = tmp_path.resolve()  # relpath is lexical: no symlink in the way
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MENAGERIE_ROOT", os.path.relpath(shared, tmp_path))
+    found = cassie_dir()
+    # Absolute, so it stays right after a chdir (and in a worker started elsewhere).
+    assert found.is_absolute() and found == shared / "agility_cassie"
+    monkeypatch.chdir(tmp_path.parent)
+    assert (found / "scene.xml").is_file()
+
+
+def test_a_missing_model_names_the_resolved_root(monkeypatch, tmp_path):
+    tmp_path = tmp_path.resolve()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MENAGERIE_ROOT", "no/such/menagerie")
+    with pytest.raises(ModelNotFoundError) as err:
+        cassie_dir()
+    message = str(err.value)
+    assert f"{tmp_path / 'no' / 'such' / 'menagerie'} (from MENAGERIE_ROOT=no/such/menagerie)" \
+        in message
+    assert "'agility_cassie/'" in message and "\n" not in message
