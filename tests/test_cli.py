@@ -257,3 +257,30 @@ def test_sigterm_swallowed_in_a_callback_is_sent_again(tmp_path):
     assert "Exception ignored" in err  # the first delivery was swallowed, as in the wild
     assert process.returncode == 143 and err.rstrip().endswith("safewalk: error: terminated")
     assert time.monotonic() - start < 10
+
+
+# --------------------------------------------------------------------------------------------
+# The README's command-line documentation against the real parser
+# --------------------------------------------------------------------------------------------
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def readme_section(title: str) -> str:
+    """The text of a README section, from its heading to the next heading of its level."""
+    text = README.read_text(encoding="utf-8")
+    level = title.split(" ", 1)[0]
+    start = text.index(f"\n{title}\n") + len(title) + 2
+    end = text.find(f"\n{level} ", start)
+    return text[start:] if end < 0 else text[start:end]
+
+
+def test_quick_start_says_how_to_find_the_model_before_its_three_commands():
+    section = readme_section("## Quick start")
+    before, fence, rest = section.partition("```\n")
+    commands, _, after = rest.partition("```")
+    assert fence and commands.splitlines() == [
+        'pip install -e ".[test]"', "safewalk run paper --method cbf --out results/paper",
+        "pytest"]
+    # A newcomer offline needs MENAGERIE_ROOT before the second command, not after it.
+    assert "export MENAGERIE_ROOT=" in before and "MENAGERIE_ROOT" not in after
