@@ -87,6 +87,17 @@ def test_unknown_key_message_has_hint(capsys):
     assert "did you mean 'duration_s'" in line
 
 
+def test_toml_syntax_error_is_one_line_at_the_line_of_the_unclosed_value(
+        capsys, fake_runner, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('name = "t"\nduration_s = 10.0\nstart = [0.0, 0.0]\nstart_yaw = 0.0\n'
+                    "goal = [3.2, 0.0\n[perception]\n")
+    line = one_error_line(capsys, 2, ["run", str(path)])
+    assert line == (f"safewalk: error: {path}:5: invalid TOML: Unclosed array (noticed at line 6, "
+                    "column 1)")
+    assert fake_runner == []
+
+
 def test_run_calls_runner_and_prints_summary(capsys, fake_runner, tmp_path):
     out = tmp_path / "out"
     argv = ["run", "paper", "--method", "cbf", "--out", str(out), "--seed", "3", "--video",

@@ -1,5 +1,7 @@
 """Loading: built-in names and files, sources and their errors, no shared state."""
 
+import pytest
+
 from safewalk.config import ControllerConfig
 from safewalk.scenario import (
     Obstacle,
@@ -57,6 +59,37 @@ def test_toml_syntax_error_has_file_and_line(tmp_path):
     err = error_of(path)
     assert err.source == path and err.line is not None and err.line >= 5
     assert str(err).startswith(f"{path}:{err.line}: invalid TOML")
+
+
+# The issue's file: the value on line 5 is never closed; tomllib notices at line 6 or at the end.
+UNCLOSED_GOAL = BASE.replace("goal = [3.0, 0.0]\n", "start_yaw = 0.0\ngoal = [3.2, 0.0\n")
+
+
+@pytest.mark.parametrize(("tail", "noticed"), [
+    ("[perception]\nposition_noise_m = 0.0\n", "line 6, column 1"),
+    ("\n# boxes\n[[obstacles]]\n", "line 8, column 1"),
+    ("", "the end of the file"),
+])
+def test_an_unterminated_value_is_reported_on_the_line_it_starts(tmp_path, tail, noticed):
+    path = write(tmp_path, UNCLOSED_GOAL + tail)
+    err = error_of(path)
+    assert err.line == 5
+    assert str(err) == f"{path}:5: invalid TOML: Unclosed array (noticed at {noticed})"
+
+
+def test_an_unterminated_value_after_a_multiline_one_names_its_own_line(tmp_path):
+    text = 'name = "t"\nstart = [\n  0.0,\n  0.0,\n]\ngoal = [3.2,\n  0.0\n[perception]\n'
+    err = error_of(write(tmp_path, text))
+    assert err.line == 6 and "noticed at line 8, column 1" in str(err)
+
+
+def test_an_error_inside_a_line_keeps_its_line_and_column(tmp_path):
+    path = write(tmp_path, BASE + "extra = 5.0 x\n")
+    assert str(error_of(path)) == (
+        f"{path}:5: invalid TOML: Expected newline or end of document after a statement "
+        "(column 13)")
+    path = write(tmp_path, "@ = 1\n", "first.toml")
+    assert str(error_of(path)) == f"{path}:1: invalid TOML: Invalid statement (column 1)"
 
 
 def test_file_scenario_source(tmp_path):

@@ -66,16 +66,64 @@ def _read_source(name_or_path: str) -> tuple[str, str]:
         raise ScenarioError(f"cannot read scenario file {path}: {err}") from None
 
 
+_TOML_POSITION = re.compile(r"\(at (?:line (\d+), column (\d+)|end of document)\)$")
+"""Where tomllib says it stopped: ``(at line L, column C)`` or ``(at end of document)``."""
+
+
+def _statement_start(text: str, before_line: int) -> int:
+    """The line on which the TOML statement running into line ``before_line`` begins.
+
+    A statement boundary is a line ``j`` such that lines ``1..j`` alone are a valid document:
+    a cut inside an array, inline table or multi-line string leaves it unclosed. The last such
+    boundary before ``before_line`` ends the statements that parsed; the next line starts the
+    one that did not (blank and comment lines after a boundary are boundaries themselves).
+
+    Args:
+        text: The document.
+        before_line: 1-based line tomllib stopped on (one past the last line for the end of
+            the document).
+
+    Returns:
+        The 1-based line of that statement's first line.
+    """
+    lines = text.splitlines(keepends=True)
+    for boundary in range(min(before_line, len(lines) + 1) - 1, 0, -1):
+        try:
+            tomllib.loads("".join(lines[:boundary]))
+        except tomllib.TOMLDecodeError:
+            continue
+        return boundary + 1
+    return 1
+
+
 def _parse_toml(text: str, source: str) -> dict[str, Any]:
+    """Parse a scenario's TOML text.
+
+    Raises:
+        ScenarioError: A syntax error, at the line of the statement where it is (see
+            :func:`_statement_start`), with tomllib's message.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        # tomllib's message ends with "(at line L, column C)": move the line into the prefix.
         message = str(err)
-        match = re.search(r"\(at line (\d+), column (\d+)\)$", message)
-        line = int(match.group(1)) if match else None
-        if match:
-            message = f"{message[: match.start()].rstrip()} (column {match.group(2)})"
+        match = _TOML_POSITION.search(message)
+        if not match:
+            raise ScenarioError(f"invalid TOML: {message}", source=source) from None
+        message = message[: match.start()].rstrip()
+        if match.group(1) is None:
+            stopped, column, where = text.count("\n") + 2, 0, "the end of the file"
+        else:
+            stopped, column = int(match.group(1)), int(match.group(2))
+            where = f"line {stopped}, column {column}"
+        # tomllib reports an unterminated value (goal = [3.2, 0.0) where it noticed it: at the
+        # start of a later line or at the end of the file. The mistake is on the line where
+        # that value starts, so the error names that line and says where parsing stopped.
+        line = _statement_start(text, stopped) if column <= 1 else stopped
+        if line == stopped:
+            message = f"{message} (column {column})"
+        else:
+            message = f"{message} (noticed at {where})"
         raise ScenarioError(f"invalid TOML: {message}", source=source, line=line) from None
 
 
