@@ -82,6 +82,21 @@ def test_bad_input_is_one_line_exit_2(capsys, fake_runner, argv):
     assert fake_runner == []
 
 
+@pytest.mark.parametrize(("argv", "hint"), [
+    (["run", "papr"], "unknown scenario 'papr' (did you mean 'paper'?)"),
+    (["run", "flat", "--method", "cfb"], "invalid choice: 'cfb' (choose from 'baseline', 'cbf', "
+     "'cbf-dob'); did you mean 'cbf'?"),
+    (["sweep", "flat", "--n", "2", "--method", "cbf-dbo", "--out", "x"],
+     "did you mean 'cbf-dob'?"),
+    (["rnu", "flat"], "did you mean 'run'?"),
+    (["scenario", "shwo", "paper"], "did you mean 'show'?"),
+    (["scenario", "show", "paper", "--set", "obstacles.hevy.mass_kg=1"], "did you mean 'heavy'?"),
+])
+def test_misspelt_names_get_a_did_you_mean(capsys, fake_runner, argv, hint):
+    assert hint in one_error_line(capsys, 2, argv)
+    assert fake_runner == []
+
+
 def test_unknown_key_message_has_hint(capsys):
     line = one_error_line(capsys, 2, ["scenario", "show", "flat", "--set", "duraton_s=3"])
     assert "did you mean 'duration_s'" in line

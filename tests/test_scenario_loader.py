@@ -40,6 +40,28 @@ def test_step_in_place_goal_is_start():
 def test_unknown_name_lists_builtins():
     err = error_of("nosuch")
     assert "nosuch" in str(err) and "flat" in str(err) and "paper" in str(err)
+    assert "did you mean" not in str(err)
+
+
+@pytest.mark.parametrize(("name", "meant"), [
+    ("papr", "paper"), ("Paper", "paper"), ("push_lateal", "push_lateral"), ("flta", "flat"),
+])
+def test_misspelt_name_suggests_the_builtin(name, meant):
+    assert str(error_of(name)).startswith(
+        f"unknown scenario {name!r} (did you mean {meant!r}?); built-in scenarios: ")
+
+
+def test_builtin_name_given_as_a_file_suggests_the_builtin(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert str(error_of("paper.toml")) == ("scenario file not found: paper.toml (did you mean "
+                                           "the built-in scenario 'paper', without .toml?)")
+
+
+def test_misspelt_file_suggests_the_file_beside_it(tmp_path):
+    write(tmp_path, BASE, "my_walk.toml")
+    missing = tmp_path / "my_wlak.toml"
+    assert str(error_of(str(missing))) == (
+        f"scenario file not found: {missing} (did you mean {str(tmp_path / 'my_walk.toml')!r}?)")
 
 
 def test_missing_file_names_path(tmp_path):

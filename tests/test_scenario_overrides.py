@@ -47,6 +47,13 @@ def test_override_errors_name_the_override():
 def test_override_unknown_obstacle():
     err = error_of("paper", ["obstacles.medium.mass_kg=3"])
     assert "medium" in str(err) and "heavy" in str(err) and err.source == "--set"
+    assert "did you mean" not in str(err)  # nothing is close to "medium"
+
+
+def test_override_misspelt_obstacle_suggests_the_name():
+    err = error_of("paper", ["obstacles.hevy.mass_kg=20"])
+    assert str(err) == ("--set: 'obstacles.hevy.mass_kg=20': no item 'hevy' in obstacles "
+                        "(names: heavy, light); did you mean 'heavy'?")
 
 
 @pytest.mark.parametrize("text", ["goal", "=3", "goal..x=1", "goal.x=1"])

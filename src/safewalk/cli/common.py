@@ -7,6 +7,7 @@ commands such as ``scenario`` work without MuJoCo.
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import math
 import os
@@ -17,7 +18,6 @@ from typing import Any, NoReturn
 
 DEFAULT_BENCH_SCENARIO = "flat"
 DEFAULT_BENCH_SECONDS = 5.0
-
 
 
 class UsageError(Exception):
@@ -34,6 +34,23 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         """Raise the message as a `UsageError` (argparse would print it and exit)."""
         raise UsageError(f"{message} (see '{self.prog} --help')")
+
+    def _check_value(self, action: argparse.Action, value: Any) -> None:
+        """Check a value against the choices, with a "did you mean" for a misspelt one.
+
+        Covers every option with ``choices`` (``--method``, ``--backend``) and the
+        subcommand names, which argparse checks the same way.
+        """
+        try:
+            super()._check_value(action, value)
+        except argparse.ArgumentError as err:
+            choices = [str(choice) for choice in action.choices or ()]
+            close = difflib.get_close_matches(str(value), choices, n=1, cutoff=0.6)
+            # Newer Pythons may suggest on their own ("maybe you meant"): no second hint then.
+            if not close or "meant" in err.message:
+                raise
+            raise argparse.ArgumentError(
+                action, f"{err.message}; did you mean {close[0]!r}?") from None
 
     def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
         # argparse drops a "--" given as an option's value (--seed=--) and then returns []

@@ -18,7 +18,7 @@ from typing import Any
 
 import tomllib
 
-from safewalk.scenario.binder import build
+from safewalk.scenario.binder import build, did_you_mean
 from safewalk.scenario.errors import KeyPath, ScenarioError
 from safewalk.scenario.overrides import apply_overrides, locate
 from safewalk.scenario.schema import Scenario
@@ -50,20 +50,39 @@ def _read_source(name_or_path: str) -> tuple[str, str]:
     if not looks_like_path(name_or_path):
         names = builtin_names()
         if name_or_path not in names:
+            close = did_you_mean(name_or_path, names)
+            hint = f" (did you mean {close!r}?)" if close else ""
             raise ScenarioError(
-                f"unknown scenario {name_or_path!r}; built-in scenarios: {', '.join(names)} "
-                "(or give a path to a .toml file)"
+                f"unknown scenario {name_or_path!r}{hint}; built-in scenarios: "
+                f"{', '.join(names)} (or give a path to a .toml file)"
             )
         text = _scenario_dir().joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
         return f"builtin:{name_or_path}", text
     path = Path(name_or_path)
     if not path.is_file():
-        what = "is a directory, not a file" if path.is_dir() else "not found"
-        raise ScenarioError(f"scenario file {what}: {path}")
+        if path.is_dir():
+            raise ScenarioError(f"scenario file is a directory, not a file: {path}")
+        raise ScenarioError(f"scenario file not found: {path}{_missing_file_hint(path)}")
     try:
         return str(path), path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"cannot read scenario file {path}: {err}") from None
+
+
+def _missing_file_hint(path: Path) -> str:
+    """A "did you mean" for a scenario file that is not there, or "".
+
+    ``paper.toml`` most likely meant the built-in ``paper`` (a name ending in ``.toml`` is a
+    path); otherwise a misspelt file name is matched against the ``.toml`` files beside it.
+    """
+    if path.suffix == ".toml" and path.parent == Path() and path.stem in builtin_names():
+        return f" (did you mean the built-in scenario {path.stem!r}, without .toml?)"
+    try:
+        siblings = sorted(p.name for p in path.parent.glob("*.toml") if p.is_file())
+    except OSError:  # an unreadable folder: no hint rather than a second error
+        return ""
+    close = did_you_mean(path.name, siblings)
+    return f" (did you mean {str(path.with_name(close))!r}?)" if close else ""
 
 
 _TOML_POSITION = re.compile(r"\(at (?:line (\d+), column (\d+)|end of document)\)$")

@@ -18,7 +18,7 @@ from typing import Any
 
 import tomllib
 
-from safewalk.scenario.binder import describe
+from safewalk.scenario.binder import describe, did_you_mean
 from safewalk.scenario.errors import KeyPath, ScenarioError, display_key
 
 __all__ = ["Applied", "apply_overrides", "locate", "parse_value"]
@@ -48,7 +48,9 @@ def _array_item(items: list, part: str, where: str) -> int:
         return int(part)
     names = [str(item["name"]) for item in items if isinstance(item, Mapping) and "name" in item]
     known = f"names: {', '.join(names)}" if names else f"{len(items)} item(s), indices from 0"
-    raise ScenarioError(f"no item {part!r} in {where} ({known})")
+    close = did_you_mean(part, names)
+    hint = f"; did you mean {close!r}?" if close else ""
+    raise ScenarioError(f"no item {part!r} in {where} ({known}){hint}")
 
 
 def _apply_override(raw: dict[str, Any], text: str) -> KeyPath:
