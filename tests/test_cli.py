@@ -129,6 +129,27 @@ def test_run_calls_runner_and_prints_summary(capsys, fake_runner, tmp_path):
     assert "real-time factor: 3.50x" in text and str(out) in text
 
 
+def test_run_video_prints_the_rendering_time_apart(capsys, fake_runner, monkeypatch, tmp_path):
+    def run_episode(scenario, **kwargs):
+        return {"status": "timeout", "real_time_factor": 3.5, "render_time_s": 12.34}
+
+    monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode", run_episode)
+    assert main(["run", "flat", "--video", "--quiet", "--out", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rtf = lines.index("real-time factor: 3.50x")
+    assert lines[rtf + 1] == "rendered video in 12.3 s"
+
+
+def test_run_help_gives_the_video_size_and_rate(capsys):
+    from safewalk.cli.commands import RUN_VIDEO_FPS, RUN_VIDEO_SIZE
+
+    # The help's figures are written out (no MuJoCo at parse time): they must be the recorder's.
+    assert RUN_VIDEO_SIZE == render.DEFAULT_SIZE and RUN_VIDEO_FPS == render.DEFAULT_FPS
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "640x480 px at 30 frames per simulated second" in text
+
+
 def test_run_default_out_dir(capsys, fake_runner):
     assert main(["run", "flat"]) == 0
     (_, _, kwargs), = fake_runner
@@ -310,3 +331,11 @@ def test_quick_start_says_how_to_find_the_model_before_its_three_commands():
         "pytest"]
     # A newcomer offline needs MENAGERIE_ROOT before the second command, not after it.
     assert "export MENAGERIE_ROOT=" in before and "MENAGERIE_ROOT" not in after
+
+
+def test_readme_gives_the_video_size_and_rate_of_run():
+    width, height = render.DEFAULT_SIZE
+    text = " ".join(readme_section("## The `safewalk` command").split())
+    assert (f"`--video` also writes `DIR/video.mp4` from the tracking camera: {width}×{height} px "
+            f"at {render.DEFAULT_FPS:g} frames per simulated second") in text
+    assert "`rendered video in X s`" in text

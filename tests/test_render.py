@@ -174,10 +174,15 @@ def test_run_video_writes_the_episode_mp4(ball, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["run", "flat", "--set", "duration_s=1.0", "--video", "--out", str(out), "--quiet"]
     assert main(argv) == 0
-    assert "results:" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "results:" in printed and "rendered video in " in printed
     assert sorted(p.name for p in out.iterdir()) == ["log.npz", "summary.json", "video.mp4"]
     meta, frames = read_mp4(out / "video.mp4")
     assert meta["size"] == render.DEFAULT_SIZE
     assert meta["fps"] == pytest.approx(render.DEFAULT_FPS)
     summary = json.loads((out / "summary.json").read_text())
     assert len(frames) == round(summary["sim_time_s"] * render.DEFAULT_FPS)
+    # ~30 frames at tens of ms each: the rendering is timed, and not in the simulation's time.
+    assert summary["render_time_s"] > 0
+    assert summary["real_time_factor"] == pytest.approx(
+        summary["sim_time_s"] / summary["wall_time_s"])

@@ -1,6 +1,7 @@
 """Closed-loop runs in MuJoCo: short, but they fail if the robot falls."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -68,3 +69,50 @@ def test_stop_after_goal_ends_the_episode_early():
     summary = Episode(scenario).run()
     assert summary["status"] == "reached"
     assert summary["sim_time_s"] == pytest.approx(0.2, abs=0.01)
+
+
+class SlowRecorder:
+    """A stand-in for VideoRecorder whose frames and file take known wall time, no OpenGL."""
+
+    FRAME_S = 0.03
+    WRITE_S = 0.1
+
+    def __init__(self, model):
+        self.calls = 0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+    def maybe_capture(self, data):
+        self.calls += 1
+        if self.calls % 40 == 1:  # 10 "frames" in 400 steps
+            time.sleep(self.FRAME_S)
+            return True
+        return False
+
+    def write(self, path):
+        time.sleep(self.WRITE_S)
+        path.write_bytes(b"")
+        return path
+
+
+def test_video_rendering_is_timed_apart_from_the_simulation(tmp_path):
+    scenario = load_scenario("flat", ["duration_s=0.2"])  # 400 steps of 0.5 ms
+    start = time.perf_counter()
+    summary = run_episode(scenario, out_dir=tmp_path, video=SlowRecorder)
+    elapsed = time.perf_counter() - start
+    rendering = 10 * SlowRecorder.FRAME_S + SlowRecorder.WRITE_S
+    assert summary["render_time_s"] >= rendering
+    # The simulation's wall time and real-time factor leave the rendering out.
+    assert summary["wall_time_s"] <= elapsed - rendering
+    assert summary["real_time_factor"] == pytest.approx(
+        summary["sim_time_s"] / summary["wall_time_s"])
+    assert json.loads((tmp_path / "summary.json").read_text()) == json.loads(json.dumps(summary))
+
+
+def test_no_video_no_render_time(short_walk):
+    summary, _ = short_walk
+    assert "render_time_s" not in summary

@@ -30,6 +30,12 @@ from safewalk.scenario import (
     scenario_to_toml,
 )
 
+RUN_VIDEO_FPS = 30.0
+RUN_VIDEO_SIZE = (640, 480)
+"""The video of ``run --video`` (frames per simulated second; width, height [px]): the defaults
+of ``safewalk.analysis.render.VideoRecorder``, written out because the parser must not import
+MuJoCo (``tests/test_cli.py`` checks they agree)."""
+
 
 def _fmt(value: object, fmt: str, unit: str = "") -> str:
     """Format a summary number, ``n/a`` for missing/None/non-finite values."""
@@ -48,6 +54,11 @@ def _print_summary(summary: Mapping[str, Any], out_dir: Path | None) -> None:
     scaled = saturation * 100.0 if isinstance(saturation, (int, float)) else None
     print(f"saturation: {_fmt(scaled, '.2f', ' % of ticks')}")
     print(f"real-time factor: {_fmt(summary.get('real_time_factor'), '.2f', 'x')}")
+    if summary.get("render_time_s") is not None:
+        # Apart from the real-time factor, which is the simulation's: a software-rendered
+        # frame costs more than a hundred physics steps, so with it the factor would say
+        # little about the controller.
+        print(f"rendered video in {_fmt(summary['render_time_s'], '.1f', ' s')}")
     if out_dir is not None:
         print(f"results: {out_dir}")
 
@@ -258,7 +269,13 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                         help="output directory (default: results/<scenario>-<method>-<seed>)")
     parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="random seed for perception noise (default: 0)")
-    parser.add_argument("--video", action="store_true", help="also render DIR/video.mp4")
+    parser.add_argument(
+        "--video", action="store_true",
+        help=f"also render DIR/video.mp4 from the tracking camera, {RUN_VIDEO_SIZE[0]}x"
+        f"{RUN_VIDEO_SIZE[1]} px at {RUN_VIDEO_FPS:g} frames per simulated second, so it plays "
+        "at normal speed (fixed here; 'safewalk compare' has --video-size and --video-fps); "
+        "the rendering time is printed apart from the real-time factor, which stays the "
+        "simulation's")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=_cmd_run)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import pathlib
+import time
 from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
@@ -40,10 +41,31 @@ RecorderFactory = Callable[[mujoco.MjModel], FrameRecorder]
 """Opens a frame recorder on a model, e.g. ``safewalk.analysis.render.VideoRecorder``."""
 
 
+class _TimedCapture:
+    """A recorder's ``maybe_capture`` as a step hook that adds up the time spent in it.
+
+    Rendering a frame costs ~70 ms with a software renderer, far more than a physics step, so
+    an episode's wall time with a video is mostly rendering; this is what is taken out of it.
+    """
+
+    def __init__(self, recorder: FrameRecorder) -> None:
+        self._capture = recorder.maybe_capture
+        self.seconds = 0.0
+
+    def __call__(self, data: mujoco.MjData) -> None:
+        start = time.perf_counter()
+        self._capture(data)
+        self.seconds += time.perf_counter() - start
+
+
 def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
                 out_dir: pathlib.Path | None = None, video: RecorderFactory | None = None,
                 progress: bool = False) -> dict[str, Any]:
     """Run one episode and write ``summary.json`` and ``log.npz`` into ``out_dir``.
+
+    With a video, ``wall_time_s`` and ``real_time_factor`` are the simulation's alone: the
+    time spent rendering frames while the episode ran and writing the video is
+    ``render_time_s``.
 
     Args:
         scenario: Validated scenario.
@@ -65,13 +87,29 @@ def run_episode(scenario: Scenario, method: str = "baseline", seed: int = 0,
     episode = Episode(scenario, method, seed)
     with contextlib.ExitStack() as resources:
         recorder = None
+        capture = None
         if video is not None:
             recorder = resources.enter_context(video(episode.model))
-            episode.on_step = recorder.maybe_capture
+            capture = _TimedCapture(recorder)
+            episode.on_step = capture
         summary = episode.run(progress=progress)
+        if capture is not None:
+            _exclude_rendering(summary, capture.seconds)
         if out_dir is not None:
             write_result(pathlib.Path(out_dir), summary, episode, recorder)
     return summary
+
+
+def _exclude_rendering(summary: dict[str, Any], render_s: float) -> None:
+    """Take ``render_s`` of frame rendering out of a summary's wall time and real-time factor.
+
+    The episode's clock ran through the step hook, so its wall time holds the rendering; the
+    real-time factor a user compares between runs is the simulation's, with or without video.
+    """
+    wall = max(float(summary["wall_time_s"]) - render_s, 0.0)
+    summary["wall_time_s"] = wall
+    summary["real_time_factor"] = summary["sim_time_s"] / wall if wall > 0 else None
+    summary["render_time_s"] = render_s
 
 
 def episode_arrays(episode: Episode) -> dict[str, np.ndarray]:
@@ -98,7 +136,8 @@ def write_result(out_dir: pathlib.Path, summary: dict[str, Any], episode: Episod
         out_dir: Output folder (created).
         summary: The episode's summary.
         episode: The finished episode (its log).
-        recorder: A recorder whose frames go to ``video.mp4``, or None.
+        recorder: A recorder whose frames go to ``video.mp4``, or None; the time writing it
+            takes is added to ``summary["render_time_s"]`` (the dict is updated).
         arrays: Further ``.npz`` files of the run, file name → arrays by name.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -108,5 +147,10 @@ def write_result(out_dir: pathlib.Path, summary: dict[str, Any], episode: Episod
     for name, content in (arrays or {}).items():
         atomic_write_npz(out_dir / name, **content)
     if recorder is not None:
+        start = time.perf_counter()
         recorder.write(out_dir / "video.mp4")
+        # Finishing the encoding is rendering time too; it is added before the summary is
+        # written, so summary.json and the returned dict agree.
+        summary["render_time_s"] = (summary.get("render_time_s", 0.0)
+                                    + time.perf_counter() - start)
     atomic_write_json(out_dir / "summary.json", summary)
