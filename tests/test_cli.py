@@ -1,3 +1,5 @@
+import argparse
+import re
 import signal
 import subprocess
 import sys
@@ -10,8 +12,10 @@ import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import safewalk.cli
 from safewalk.analysis import render
 from safewalk.cli import main
+from safewalk.cli.main import build_parser
 from safewalk.scenario import Scenario, load_scenario, scenario_from_dict
 
 
@@ -339,3 +343,61 @@ def test_readme_gives_the_video_size_and_rate_of_run():
     assert (f"`--video` also writes `DIR/video.mp4` from the tracking camera: {width}×{height} px "
             f"at {render.DEFAULT_FPS:g} frames per simulated second") in text
     assert "`rendered video in X s`" in text
+
+
+def synopsis_entries(text: str) -> dict[str, str]:
+    """Each ``safewalk COMMAND ...`` usage entry of a synopsis (continuation lines joined)."""
+    entries: dict[str, str] = {}
+    current = None
+    for line in text.splitlines():
+        words = line.split()
+        if words[:1] == ["safewalk"]:
+            command = " ".join(w for w in words[1:3] if w.isalpha() and w.islower())
+            current = command
+            entries[current] = line
+        elif current is not None and words and words[0].startswith(("[", "-")):
+            entries[current] += " " + line.strip()
+        else:
+            current = None
+    return entries
+
+
+def parser_of(command: str) -> argparse.ArgumentParser:
+    parser = build_parser()
+    for word in command.split():
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[word]
+    return parser
+
+
+def usage_of(parser: argparse.ArgumentParser) -> tuple[dict[str, bool], list[bool]]:
+    """Options (required or not) and positionals (optional or not) of a subcommand."""
+    options = {action.option_strings[-1]: action.required for action in parser._actions
+               if action.option_strings and "--help" not in action.option_strings}
+    positionals = [action.nargs == "?" for action in parser._actions
+                   if not action.option_strings and action.nargs != argparse.PARSER]
+    return options, positionals
+
+
+def documented_usage(entry: str) -> tuple[dict[str, bool], list[bool]]:
+    options = {m.group(2): not m.group(1) for m in re.finditer(r"(\[?)(--[a-z][a-z-]*)", entry)}
+    positionals = [bool(m.group(1)) for m in re.finditer(r"(\[?)SCENARIO\b", entry)]
+    return options, positionals
+
+
+SYNOPSES = {
+    "README": lambda: readme_section("## The `safewalk` command").split("```")[1],
+    "safewalk.cli docstring": lambda: safewalk.cli.__doc__.split("Subcommands::", 1)[1],
+}
+
+
+@pytest.mark.parametrize("where", SYNOPSES)
+def test_synopsis_lists_every_command_with_its_real_options(where):
+    entries = synopsis_entries(SYNOPSES[where]())
+    commands = {"run", "compare", "sweep", "estimate", "scenario list", "scenario show",
+                "bench", "margin", "view"}
+    assert set(entries) == commands
+    # Each option of the parser, [bracketed] exactly when it is optional, and no other.
+    wrong = [entry for command, entry in entries.items()
+             if documented_usage(entry) != usage_of(parser_of(command))]
+    assert wrong == []

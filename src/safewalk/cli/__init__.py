@@ -6,7 +6,11 @@ Subcommands::
                  [--quiet]
     safewalk scenario list
     safewalk scenario show SCENARIO [--set KEY=VALUE ...]
-    safewalk bench [SCENARIO] [--seconds S] [--set KEY=VALUE ...]
+    safewalk estimate SCENARIO [--out DIR] [--seed N] [--set KEY=VALUE ...]
+    safewalk bench [SCENARIO] [--seconds S] [--repeats N] [--method M] [--profile]
+                   [--set KEY=VALUE ...]
+    safewalk margin [SCENARIO] [--n N] [--validate N] [--workers W] [--seed S] [--out DIR]
+                    [--set KEY=VALUE ...]
     safewalk sweep SCENARIO --n N --method M [M ...] --out DIR [--workers W]
                    [--backend local|ray] [--ray-address ADDRESS] [--seed S] [--resume]
                    [--set KEY=VALUE ...]
