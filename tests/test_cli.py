@@ -1,3 +1,5 @@
+import argparse
+import re
 import signal
 import subprocess
 import sys
@@ -10,8 +12,10 @@ import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import safewalk.cli
 from safewalk.analysis import render
 from safewalk.cli import main
+from safewalk.cli.main import build_parser
 from safewalk.scenario import Scenario, load_scenario, scenario_from_dict
 
 
@@ -82,9 +86,35 @@ def test_bad_input_is_one_line_exit_2(capsys, fake_runner, argv):
     assert fake_runner == []
 
 
+@pytest.mark.parametrize(("argv", "hint"), [
+    (["run", "papr"], "unknown scenario 'papr' (did you mean 'paper'?)"),
+    (["run", "flat", "--method", "cfb"], "invalid choice: 'cfb' (choose from 'baseline', 'cbf', "
+     "'cbf-dob'); did you mean 'cbf'?"),
+    (["sweep", "flat", "--n", "2", "--method", "cbf-dbo", "--out", "x"],
+     "did you mean 'cbf-dob'?"),
+    (["rnu", "flat"], "did you mean 'run'?"),
+    (["scenario", "shwo", "paper"], "did you mean 'show'?"),
+    (["scenario", "show", "paper", "--set", "obstacles.hevy.mass_kg=1"], "did you mean 'heavy'?"),
+])
+def test_misspelt_names_get_a_did_you_mean(capsys, fake_runner, argv, hint):
+    assert hint in one_error_line(capsys, 2, argv)
+    assert fake_runner == []
+
+
 def test_unknown_key_message_has_hint(capsys):
     line = one_error_line(capsys, 2, ["scenario", "show", "flat", "--set", "duraton_s=3"])
     assert "did you mean 'duration_s'" in line
+
+
+def test_toml_syntax_error_is_one_line_at_the_line_of_the_unclosed_value(
+        capsys, fake_runner, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('name = "t"\nduration_s = 10.0\nstart = [0.0, 0.0]\nstart_yaw = 0.0\n'
+                    "goal = [3.2, 0.0\n[perception]\n")
+    line = one_error_line(capsys, 2, ["run", str(path)])
+    assert line == (f"safewalk: error: {path}:5: invalid TOML: Unclosed array (noticed at line 6, "
+                    "column 1)")
+    assert fake_runner == []
 
 
 def test_run_calls_runner_and_prints_summary(capsys, fake_runner, tmp_path):
@@ -101,6 +131,27 @@ def test_run_calls_runner_and_prints_summary(capsys, fake_runner, tmp_path):
     assert "status: fell" in text and "goal error: 1.235 m" in text
     assert "time to goal: n/a" in text and "saturation: 1.25 % of ticks" in text
     assert "real-time factor: 3.50x" in text and str(out) in text
+
+
+def test_run_video_prints_the_rendering_time_apart(capsys, fake_runner, monkeypatch, tmp_path):
+    def run_episode(scenario, **kwargs):
+        return {"status": "timeout", "real_time_factor": 3.5, "render_time_s": 12.34}
+
+    monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode", run_episode)
+    assert main(["run", "flat", "--video", "--quiet", "--out", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rtf = lines.index("real-time factor: 3.50x")
+    assert lines[rtf + 1] == "rendered video in 12.3 s"
+
+
+def test_run_help_gives_the_video_size_and_rate(capsys):
+    from safewalk.cli.commands import RUN_VIDEO_FPS, RUN_VIDEO_SIZE
+
+    # The help's figures are written out (no MuJoCo at parse time): they must be the recorder's.
+    assert RUN_VIDEO_SIZE == render.DEFAULT_SIZE and RUN_VIDEO_FPS == render.DEFAULT_FPS
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "640x480 px at 30 frames per simulated second" in text
 
 
 def test_run_default_out_dir(capsys, fake_runner):
@@ -130,6 +181,22 @@ def test_model_not_found_is_exit_1(capsys, fake_runner, monkeypatch):
     monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode", run_episode)
     line = one_error_line(capsys, 1, ["run", "flat"])
     assert "MENAGERIE_ROOT" in line
+
+
+def test_missing_model_under_a_relative_root_is_one_line_naming_the_folder(
+        capsys, fake_runner, monkeypatch, tmp_path):
+    from safewalk.robots.cassie.model import cassie_dir
+
+    tmp_path = tmp_path.resolve()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MENAGERIE_ROOT", "menagerie")
+    # The real model lookup behind the fake runner: no simulation, only the folder search.
+    monkeypatch.setattr(sys.modules["safewalk.runner"], "run_episode",
+                        lambda scenario, **kwargs: cassie_dir())
+    line = one_error_line(capsys, 1, ["run", "flat"])
+    assert line.startswith("safewalk: error: cannot start the simulation: cannot load the Cassie "
+                           f"model: no folder 'agility_cassie/' in {tmp_path / 'menagerie'} "
+                           "(from MENAGERIE_ROOT=menagerie);")
 
 
 def test_missing_runner_is_exit_1(capsys, monkeypatch):
@@ -241,3 +308,96 @@ def test_sigterm_swallowed_in_a_callback_is_sent_again(tmp_path):
     assert "Exception ignored" in err  # the first delivery was swallowed, as in the wild
     assert process.returncode == 143 and err.rstrip().endswith("safewalk: error: terminated")
     assert time.monotonic() - start < 10
+
+
+# --------------------------------------------------------------------------------------------
+# The README's command-line documentation against the real parser
+# --------------------------------------------------------------------------------------------
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def readme_section(title: str) -> str:
+    """The text of a README section, from its heading to the next heading of its level."""
+    text = README.read_text(encoding="utf-8")
+    level = title.split(" ", 1)[0]
+    start = text.index(f"\n{title}\n") + len(title) + 2
+    end = text.find(f"\n{level} ", start)
+    return text[start:] if end < 0 else text[start:end]
+
+
+def test_quick_start_says_how_to_find_the_model_before_its_three_commands():
+    section = readme_section("## Quick start")
+    before, fence, rest = section.partition("```\n")
+    commands, _, after = rest.partition("```")
+    assert fence and commands.splitlines() == [
+        'pip install -e ".[test]"', "safewalk run paper --method cbf --out results/paper",
+        "pytest"]
+    # A newcomer offline needs MENAGERIE_ROOT before the second command, not after it.
+    assert "export MENAGERIE_ROOT=" in before and "MENAGERIE_ROOT" not in after
+
+
+def test_readme_gives_the_video_size_and_rate_of_run():
+    width, height = render.DEFAULT_SIZE
+    text = " ".join(readme_section("## The `safewalk` command").split())
+    assert (f"`--video` also writes `DIR/video.mp4` from the tracking camera: {width}×{height} px "
+            f"at {render.DEFAULT_FPS:g} frames per simulated second") in text
+    assert "`rendered video in X s`" in text
+
+
+def synopsis_entries(text: str) -> dict[str, str]:
+    """Each ``safewalk COMMAND ...`` usage entry of a synopsis (continuation lines joined)."""
+    entries: dict[str, str] = {}
+    current = None
+    for line in text.splitlines():
+        words = line.split()
+        if words[:1] == ["safewalk"]:
+            command = " ".join(w for w in words[1:3] if w.isalpha() and w.islower())
+            current = command
+            entries[current] = line
+        elif current is not None and words and words[0].startswith(("[", "-")):
+            entries[current] += " " + line.strip()
+        else:
+            current = None
+    return entries
+
+
+def parser_of(command: str) -> argparse.ArgumentParser:
+    parser = build_parser()
+    for word in command.split():
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[word]
+    return parser
+
+
+def usage_of(parser: argparse.ArgumentParser) -> tuple[dict[str, bool], list[bool]]:
+    """Options (required or not) and positionals (optional or not) of a subcommand."""
+    options = {action.option_strings[-1]: action.required for action in parser._actions
+               if action.option_strings and "--help" not in action.option_strings}
+    positionals = [action.nargs == "?" for action in parser._actions
+                   if not action.option_strings and action.nargs != argparse.PARSER]
+    return options, positionals
+
+
+def documented_usage(entry: str) -> tuple[dict[str, bool], list[bool]]:
+    options = {m.group(2): not m.group(1) for m in re.finditer(r"(\[?)(--[a-z][a-z-]*)", entry)}
+    positionals = [bool(m.group(1)) for m in re.finditer(r"(\[?)SCENARIO\b", entry)]
+    return options, positionals
+
+
+SYNOPSES = {
+    "README": lambda: readme_section("## The `safewalk` command").split("```")[1],
+    "safewalk.cli docstring": lambda: safewalk.cli.__doc__.split("Subcommands::", 1)[1],
+}
+
+
+@pytest.mark.parametrize("where", SYNOPSES)
+def test_synopsis_lists_every_command_with_its_real_options(where):
+    entries = synopsis_entries(SYNOPSES[where]())
+    commands = {"run", "compare", "sweep", "estimate", "scenario list", "scenario show",
+                "bench", "margin", "view"}
+    assert set(entries) == commands
+    # Each option of the parser, [bracketed] exactly when it is optional, and no other.
+    wrong = [entry for command, entry in entries.items()
+             if documented_usage(entry) != usage_of(parser_of(command))]
+    assert wrong == []
