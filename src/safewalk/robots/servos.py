@@ -26,7 +26,10 @@ step by step on a recorded walking trajectory.
 from __future__ import annotations
 
 import mujoco
+import numba
 import numpy as np
+
+from safewalk.kernel_types import F1, F2
 
 
 def make_pd_servos(spec: mujoco.MjSpec) -> None:
@@ -56,6 +59,43 @@ def make_pd_servos(spec: mujoco.MjSpec) -> None:
         actuator.forcerange = [low, high]
 
 
+@numba.njit((F1, F1, F1, F1, F1, F1, F1, F1, F1, F2), cache=True)
+def servo_command_nb(kp: np.ndarray, kd: np.ndarray, q_des: np.ndarray, qdot_des: np.ndarray,
+                     tau_ff: np.ndarray, inv_gear: np.ndarray, act: np.ndarray,
+                     ctrl: np.ndarray, bias_scale: np.ndarray, biasprm: np.ndarray) -> None:
+    """act₀, its rate and the affine bias of each servo (module docstring), in place.
+
+    Args:
+        kp: Joint stiffness (nu,) [N·m/rad].
+        kd: Joint damping (nu,) [N·m·s/rad].
+        q_des: Position reference (nu,) [rad].
+        qdot_des: Velocity reference (nu,) [rad/s].
+        tau_ff: Feed-forward joint torque (nu,) [N·m].
+        inv_gear: 1 / g (nu,).
+        act: Receives act₀ (MjData.act).
+        ctrl: Receives the rate of act (MjData.ctrl).
+        bias_scale: 1 / g² (nu,).
+        biasprm: The actuators' bias parameters (MjModel.actuator_biasprm), columns 1, 2 set.
+    """
+    for i in range(kp.shape[0]):
+        act[i] = (kp[i] * q_des[i] + kd[i] * qdot_des[i] + tau_ff[i]) * inv_gear[i]
+        ctrl[i] = kp[i] * qdot_des[i] * inv_gear[i]
+        biasprm[i, 1] = -kp[i] * bias_scale[i]
+        biasprm[i, 2] = -kd[i] * bias_scale[i]
+
+
+@numba.njit((F1, F1, F1, F1), cache=True)
+def servo_read_nb(force: np.ndarray, gear: np.ndarray, force_max: np.ndarray,
+                  tau: np.ndarray) -> bool:
+    """Joint torques g × force into ``tau``; whether a servo is at its force limit."""
+    saturated = False
+    for i in range(force.shape[0]):
+        tau[i] = force[i] * gear[i]
+        if abs(force[i]) >= force_max[i]:
+            saturated = True
+    return saturated
+
+
 class PdServos:
     """Commands the PD servos of `make_pd_servos` and reads what they applied.
 
@@ -81,11 +121,11 @@ class PdServos:
             # the discrete 2 kHz PD of the real motors does not have.
             raise ValueError("PdServos needs MuJoCo's Euler integrator (explicit actuator "
                              "velocity terms)")
-        self._model = model
-        self._gear = gear
-        self._inv_gear = 1.0 / gear
+        self._biasprm = model.actuator_biasprm
+        self._gear = np.ascontiguousarray(gear, dtype=float)
+        self._inv_gear = 1.0 / self._gear
         self._inv_gear_sq = self._inv_gear * self._inv_gear
-        self._force_max = force_max
+        self._force_max = np.ascontiguousarray(force_max, dtype=float)
         self.tau = np.zeros(model.nu)
         self.saturated = False
 
@@ -101,14 +141,10 @@ class PdServos:
             qdot_des: Velocity reference (nu,) [rad/s]; the position reference moves at it.
             tau_ff: Feed-forward joint torque (nu,) [N·m].
         """
-        data.act[:] = (kp * q_des + kd * qdot_des + tau_ff) * self._inv_gear
-        data.ctrl[:] = kp * qdot_des * self._inv_gear
-        bias = self._model.actuator_biasprm
-        bias[:, 1] = -kp * self._inv_gear_sq
-        bias[:, 2] = -kd * self._inv_gear_sq
+        servo_command_nb(kp, kd, q_des, qdot_des, tau_ff, self._inv_gear, data.act, data.ctrl,
+                         self._inv_gear_sq, self._biasprm)
 
     def read(self, data: mujoco.MjData) -> None:
         """Sets ``tau`` and ``saturated`` from the last completed step's actuator forces."""
-        force = data.actuator_force
-        np.multiply(force, self._gear, out=self.tau)
-        self.saturated = bool(np.any(np.abs(force) >= self._force_max))
+        self.saturated = servo_read_nb(data.actuator_force, self._gear, self._force_max,
+                                       self.tau)
