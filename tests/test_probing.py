@@ -1,19 +1,72 @@
 """A probing run in MuJoCo: the robot pokes both boxes and learns which is heavier."""
 
+import contextlib
+import functools
 import json
 
+import mujoco
 import pytest
 
 from safewalk.analysis.estimation import estimate_masses, write_estimation
 from safewalk.cli import main
+from safewalk.control.walking import WalkingController
 from safewalk.scenario import load_scenario
+
+# MuJoCo's ground truth that only metrics and tests may read: the contact list and forces,
+# constraint and external forces, and the model's masses and inertias (the boxes' among them).
+DATA_TRUTH = ("contact", "efc_force", "cfrc_ext", "cfrc_int", "qfrc_constraint")
+MODEL_TRUTH = ("body_mass", "body_inertia", "body_subtreemass")
+FUNCTION_TRUTH = ("mj_contactForce",)
+
+
+@contextlib.contextmanager
+def ground_truth_raises():
+    """Make every ground-truth accessor raise, and restore them after."""
+    def trip(name, *_args, **_kwargs):
+        raise AssertionError(f"the controller read MuJoCo's {name} during a control tick")
+
+    saved = [(mujoco.MjData, n, mujoco.MjData.__dict__[n]) for n in DATA_TRUTH]
+    saved += [(mujoco.MjModel, n, mujoco.MjModel.__dict__[n]) for n in MODEL_TRUTH]
+    saved += [(mujoco, n, getattr(mujoco, n)) for n in FUNCTION_TRUTH]
+    try:
+        for owner, name, _ in saved:
+            raiser = functools.partial(trip, name)
+            setattr(owner, name, property(raiser) if owner is not mujoco else raiser)
+        yield
+    finally:
+        for owner, name, original in saved:
+            setattr(owner, name, original)
 
 
 @pytest.fixture(scope="module")
 def probed():
-    # 20 s covers the walk to both standoffs, the two pokes, the settling steps and the walk
-    # back to the start.
-    return estimate_masses(load_scenario("paper", ["duration_s=20"]))
+    # 20 s covers the walk to both standoffs, the two pokes (which push the boxes), the
+    # settling steps and the walk back to the start. Every control tick runs with MuJoCo's
+    # ground truth made to raise; the runner's metrics, between ticks, still read it.
+    tick = WalkingController.tick
+
+    def tripwired_tick(self, data):
+        with ground_truth_raises():
+            tick(self, data)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(WalkingController, "tick", tripwired_tick)
+        return estimate_masses(load_scenario("paper", ["duration_s=20"]))
+
+
+def test_the_tripwire_trips():
+    # Not vacuous: reading any of the accessors inside it raises.
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    data = mujoco.MjData(model)
+    for name in DATA_TRUTH:
+        with ground_truth_raises(), pytest.raises(AssertionError, match=name):
+            getattr(data, name)
+    for name in MODEL_TRUTH:
+        with ground_truth_raises(), pytest.raises(AssertionError, match=name):
+            getattr(model, name)
+    with ground_truth_raises(), pytest.raises(AssertionError, match="mj_contactForce"):
+        mujoco.mj_contactForce(model, data, 0, None)
+    assert data.efc_force.shape == (0,)  # restored
 
 
 def test_probing_learns_the_order_without_falling(probed):
@@ -24,6 +77,8 @@ def test_probing_learns_the_order_without_falling(probed):
     heavy = summary["mass_estimates_kg"]["heavy"]
     light = summary["mass_estimates_kg"]["light"]
     assert heavy is not None and light is not None and heavy > 1.5 * light
+    for name, truth in summary["true_masses_kg"].items():
+        assert summary["mass_estimates_kg"][name] == pytest.approx(truth, rel=0.3), name
 
 
 def test_force_estimate_beats_the_paper_blend(probed):
