@@ -285,14 +285,14 @@ class RatesConfig:
     Attributes:
         pd_hz: Joint PD rate [Hz]; equals the simulation rate 1/timestep.
         planner_hz: IK, gravity feed-forward and stepping rate [Hz]; must divide pd_hz.
-            500 Hz (a control tick every 2 ms, four PD steps) halves the controller's cost
-            against 1 kHz; the 18 built-in scenario × method cases keep their statuses and
-            the walking suite its figures (README, "Speed"), since the slowest closed loop it
-            feeds, the swing foot of a 0.4 s step, is two orders of magnitude slower.
+            1 kHz by default. 500 Hz halves the controller's cost and walks the same without
+            pushes, but the observer's push recovery got worse: 80 N forward for 0.2 s at
+            five phases of the step, ``cbf-dob`` stayed up in 2 of 5 runs at 1 kHz and in
+            none at 500 Hz (``baseline``: 2 of 5 at both; docs/design.md, "Cost").
     """
 
     pd_hz: float = 2000.0
-    planner_hz: float = 500.0
+    planner_hz: float = 1000.0
 
     def __post_init__(self) -> None:
         _check_ranges("rates", self, _RATES_RANGES)
@@ -386,9 +386,9 @@ class SafetyConfig:
         filter: A name in ``safewalk.safety.filters.FILTERS``: ``"paper"`` (the paper's
             hierarchical QP as printed), ``"lexicographic"`` (strict priorities, one level per
             obstacle) or ``"hard"`` (every CBF hard).
-        rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``. 250 Hz: the walking
-            speed limit (``navigation.speed_max``, 0.5 m/s) moves the plan at most 2 mm per
-            4 ms tick, small beside the 4.7 cm tracking margin the barriers carry.
+        rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``. 200 Hz: the walking
+            speed limit (``navigation.speed_max``, 0.5 m/s) moves the plan at most 2.5 mm per
+            5 ms tick, small beside the 4.7 cm tracking margin the barriers carry.
         k1: First exponential-CBF gain, ψ = ḣ + k₁h [1/s].
         k2: Second exponential-CBF gain, ψ̇ + k₂ψ ≥ 0 [1/s].
         weight: W of the paper's filter, the weight of the secondary relaxation δ² [1/m²].
@@ -413,7 +413,7 @@ class SafetyConfig:
     """
 
     filter: str = "paper"
-    rate_hz: float = 250.0
+    rate_hz: float = 200.0
     k1: float = 1.0
     k2: float = 2.0
     weight: float = 1.0
