@@ -288,7 +288,7 @@ class RatesConfig:
             1 kHz by default. 500 Hz halves the controller's cost and walks the same without
             pushes, but the observer's push recovery got worse: 80 N forward for 0.2 s at
             five phases of the step, ``cbf-dob`` stayed up in 2 of 5 runs at 1 kHz and in
-            none at 500 Hz (``baseline``: 2 of 5 at both; docs/design.md, "Cost").
+            none at 500 Hz (``baseline``: 2 of 5 at both; docs/design.md §5.9).
     """
 
     pd_hz: float = 2000.0

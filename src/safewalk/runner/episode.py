@@ -47,11 +47,12 @@ FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
 # MuJoCo's warnings that mean the simulation became invalid. On a bad acceleration MuJoCo
 # resets the state to the model's default pose and goes on, so a finite state alone is no proof.
+# Keyed by the warnings' integer values: indexing with the enum members costs ~10 µs each.
 _BAD_STATE_WARNINGS = {
-    mujoco.mjtWarning.mjWARN_BADQPOS: "bad qpos",
-    mujoco.mjtWarning.mjWARN_BADQVEL: "bad qvel",
-    mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (MuJoCo reset the state)",
-    mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl",
+    int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad qpos",
+    int(mujoco.mjtWarning.mjWARN_BADQVEL): "bad qvel",
+    int(mujoco.mjtWarning.mjWARN_BADQACC): "bad qacc (MuJoCo reset the state)",
+    int(mujoco.mjtWarning.mjWARN_BADCTRL): "bad ctrl",
 }
 
 @numba.njit((I1_32_ANY, I1_32_ANY, I8, I8, B1), cache=True)
