@@ -8,10 +8,14 @@ radians. The heading frame of a robot walking with yaw ψ has its x axis (sagitt
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
+
+Coordinates = Sequence[float] | NDArray[np.float64]
+"""Numbers read one by one: a tuple or a float array (a quaternion, an xy point)."""
 
 GRAVITY = 9.81
 """Standard gravity g [m/s²]: the value of MuJoCo's default ``<option gravity>``, used by every
@@ -28,7 +32,7 @@ def yaw_quat(yaw: float) -> NDArray[np.float64]:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
-def quat_mul(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+def quat_mul(a: Coordinates, b: Coordinates) -> NDArray[np.float64]:
     """Hamilton product a ⊗ b of quaternions (w, x, y, z): the rotation b, then a."""
     a0, a1, a2, a3 = (float(v) for v in a)
     b0, b1, b2, b3 = (float(v) for v in b)
@@ -38,7 +42,7 @@ def quat_mul(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
                      a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0))
 
 
-def quat_yaw(q: ArrayLike) -> float:
+def quat_yaw(q: Coordinates) -> float:
     """Yaw angle [rad] of a quaternion (heading of the body x axis in the world xy plane).
 
     ψ = atan2(2(wz + xy), 1 − 2(y² + z²)), the ZYX yaw; exact for a level body.
@@ -79,11 +83,11 @@ class HeadingFrame(NamedTuple):
         c, s = self.cos, self.sin
         return c * sagittal - s * lateral, s * sagittal + c * lateral
 
-    def to_local(self, xy: ArrayLike) -> NDArray[np.float64]:
+    def to_local(self, xy: Coordinates) -> NDArray[np.float64]:
         """World xy (at least 2 entries) as a heading-frame array (2,)."""
         return np.array(self.local(float(xy[0]), float(xy[1])))
 
-    def to_world(self, xy: ArrayLike) -> NDArray[np.float64]:
+    def to_world(self, xy: Coordinates) -> NDArray[np.float64]:
         """Heading-frame xy (at least 2 entries) as a world array (2,)."""
         return np.array(self.world(float(xy[0]), float(xy[1])))
 

@@ -296,7 +296,8 @@ class VelocityDob:
         """
         if len(self._velocities) < 2:
             return -self.estimate
-        return self._update(float(x_pre[1]), applied_step, *self._velocities, self._stages)[0]
+        y1, y2 = self._velocities
+        return self._update(float(x_pre[1]), applied_step, y1, y2, self._stages)[0]
 
     def correction(self, x_pre: Sequence[float], applied_step: float) -> float:
         """Update with the step-k measurement and return the correction to add to u^R_k.
@@ -312,7 +313,8 @@ class VelocityDob:
         if len(self._velocities) < 2:
             self._velocities = (y, *self._velocities)
             return -self.estimate
-        c, self._stages = self._update(y, applied_step, *self._velocities, self._stages)
+        y1, y2 = self._velocities
+        c, self._stages = self._update(y, applied_step, y1, y2, self._stages)
         self._velocities = (y, self._velocities[0])
         return c
 

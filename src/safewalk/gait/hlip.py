@@ -22,12 +22,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import cast, overload
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from safewalk.geometry import GRAVITY
+from safewalk.geometry import GRAVITY, Coordinates
 
 FloatArray = NDArray[np.float64]
 # lip_flow returns floats for scalar inputs and arrays otherwise.
@@ -94,8 +95,14 @@ class HlipModel:
         return _read_only(-self._ssp_transition[:, 0].copy())
 
 
+@overload
+def lip_flow(p: float, v: float, t: float, lam: float) -> tuple[float, float]: ...
+@overload
 def lip_flow(
-    p: ArrayLike, v: ArrayLike, t: ArrayLike, lam: float
+    p: FloatOrArray, v: FloatOrArray, t: FloatOrArray, lam: float
+) -> tuple[FloatOrArray, FloatOrArray]: ...
+def lip_flow(
+    p: FloatOrArray, v: FloatOrArray, t: FloatOrArray, lam: float
 ) -> tuple[FloatOrArray, FloatOrArray]:
     """Flow the LIP p̈ = λ²p in closed form for a time ``t``.
 
@@ -115,13 +122,19 @@ def lip_flow(
         c = math.cosh(lam * t)
         s = math.sinh(lam * t)
         return p * c + v / lam * s, p * lam * s + v * c
-    c = np.cosh(np.multiply(lam, t))
-    s = np.sinh(np.multiply(lam, t))
-    return p * c + np.divide(v, lam) * s, np.multiply(p, lam) * s + v * c
+    cosh = np.cosh(np.multiply(lam, t))
+    sinh = np.sinh(np.multiply(lam, t))
+    return p * cosh + np.divide(v, lam) * sinh, np.multiply(p, lam) * sinh + v * cosh
 
 
+@overload
+def predict_preimpact(p: float, v: float, time_left: float, lam: float) -> tuple[float, float]: ...
+@overload
 def predict_preimpact(
-    p: ArrayLike, v: ArrayLike, time_left: ArrayLike, lam: float
+    p: FloatOrArray, v: FloatOrArray, time_left: FloatOrArray, lam: float
+) -> tuple[FloatOrArray, FloatOrArray]: ...
+def predict_preimpact(
+    p: FloatOrArray, v: FloatOrArray, time_left: FloatOrArray, lam: float
 ) -> tuple[FloatOrArray, FloatOrArray]:
     """Predict the pre-impact state from the current state and the time left in the SSP.
 
@@ -219,7 +232,7 @@ def p1_orbit(model: HlipModel, velocity: float) -> tuple[FloatArray, float]:
     """
     u_star = velocity * model.step_period
     x_star = np.linalg.solve(np.eye(2) - model.A, model.B * u_star)
-    return x_star, u_star
+    return cast(FloatArray, x_star), u_star
 
 
 def p2_orbit(
@@ -250,7 +263,7 @@ def p2_orbit(
     lhs = np.eye(2) - a @ a
     x_a = np.linalg.solve(lhs, a @ b * u_a + b * u_b)
     x_b = np.linalg.solve(lhs, a @ b * u_b + b * u_a)
-    return x_a, x_b, u_a, u_b
+    return cast(FloatArray, x_a), cast(FloatArray, x_b), u_a, u_b
 
 
 def mid_stance_offset(model: HlipModel, width: float) -> float:
@@ -295,7 +308,7 @@ class StepPlanner:
         self.gain = _read_only(k)
         self._k = (float(k[0]), float(k[1]))  # scalar math: this runs every control tick
 
-    def step(self, x_pre_pred: ArrayLike, x_target_pre: ArrayLike, u_nominal: float) -> float:
+    def step(self, x_pre_pred: Coordinates, x_target_pre: Coordinates, u_nominal: float) -> float:
         """Step length for the current swing.
 
         Args:

@@ -206,16 +206,17 @@ class GaitScheduler:
         """
         state = self.state
         swing = state.swing
-        is_kick = (kick is not None and kick.leg == swing and self._kick_step is None
-                   and state.mode == "walk" and state.step_time == 0.0)
-        if is_kick:
+        if not (kick is not None and kick.leg == swing and self._kick_step is None
+                and state.mode == "walk" and state.step_time == 0.0):
+            kick = None  # not this swing's
+        if kick is not None:
             self._kick_step = state.step_count
             forward = np.array([frame.cos, frame.sin])
             reach = float(forward @ (kick.target - foot_start[:2]))
             self._poke_reach = forward * min(max(reach, 0.0), kick.reach_cap)
         self._trajectory = SwingTrajectory(
             start=foot_start.copy(),
-            apex_height=kick.apex_height if is_kick else self.swing_config.apex_height,
+            apex_height=kick.apex_height if kick is not None else self.swing_config.apex_height,
             strike_depth=self.swing_config.strike_depth,
             ground_z=self.ground_height + self.foot_height,
         )
@@ -243,6 +244,7 @@ class GaitScheduler:
         c, s = frame.cos, frame.sin
         target = np.array([pivot[0] + c * off_x - s * off_y, pivot[1] + s * off_x + c * off_y])
         state.swing_target = target
+        assert self._trajectory is not None  # start_swing() came first
         position, velocity = self._trajectory.evaluate(target, phase, self.model.t_ssp)
         if self._kick_step == state.step_count:
             # A probing poke: out through the box's near face and back onto the swing path,

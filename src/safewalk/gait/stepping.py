@@ -217,7 +217,7 @@ class SteppingLaw:
         """A swing begins at time ``t`` [s] with the COM at ``com_xy`` (world) [m]."""
         self._step_start = (com_xy, t)
 
-    def touchdown(self, t: float, frame: HeadingFrame, x_pre: Preimpact,
+    def touchdown(self, t: float, frame: HeadingFrame, x_pre: Preimpact | None,
                   realised_step: NDArray[np.float64], com_xy: NDArray[np.float64],
                   command: NDArray[np.float64]) -> None:
         """The swing foot landed: update the observers and the speed gain.
@@ -236,12 +236,14 @@ class SteppingLaw:
         Args:
             t: Time of the touchdown [s].
             frame: The heading frame.
-            x_pre: Measured pre-impact state on the old stance (at the current time).
+            x_pre: Measured pre-impact state on the old stance (at the current time); None
+                without observers.
             realised_step: The realised pivot-to-pivot step, heading frame (2,) [m].
             com_xy: COM position now, world (2,) [m].
             command: The desired velocity of the last tick, heading frame (2,) [m/s].
         """
         if self.observers is not None:
+            assert self.dob is not None and x_pre is not None  # both come with the observers
             for plane, observer in enumerate(self.observers):
                 observer.correction(x_pre[2 * plane:2 * plane + 2],
                                     float(self._observed_step[plane]))

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from safewalk.geometry import Coordinates
+
 FloatArray = NDArray[np.float64]
 
 
@@ -109,7 +111,7 @@ class SwingTrajectory:
         return (0.0, 0.0, zmax / 3.0, zmax, zmax, zmax / 2.0, 0.0, 0.0, -self.strike_depth)
 
     def evaluate(
-        self, target_xy: ArrayLike, s: float, duration: float
+        self, target_xy: Coordinates, s: float, duration: float
     ) -> tuple[FloatArray, FloatArray]:
         """Foot position and velocity at phase s of the swing.
 
