@@ -141,11 +141,13 @@ class Behaviour:
         if self.safety is not None:
             velocity = self._safe_velocity(t, pelvis, perceive)
             return VelocityCommand(velocity, "safety", self._safety_step, probe, boxes, None)
+        assert self.navigator is not None  # built by reset()
         velocity = self.navigator.desired_velocity(t, pelvis, self.frame)
         return VelocityCommand(velocity, "goal", None, probe, boxes, None)
 
     def _probing(self, t: float, pelvis: NDArray[np.float64], step_count: int,
                  perceive: Perceive) -> VelocityCommand:
+        assert self.probe is not None and self.navigator is not None  # command() checked the probe
         boxes = perceive()
         stepped = step_count != self._steps_seen
         self._steps_seen = step_count
@@ -154,9 +156,11 @@ class Behaviour:
             self.probe_done_time = t
             self.navigator.restart(t, pelvis)
             return self._toward_goal(t, pelvis, perceive, target, boxes)
+        assert target.goal is not None  # probing is not over
         velocity = self.navigator.velocity_toward(t, pelvis, self.frame, target.goal)
         kick = None
         if target.kick_leg is not None:
+            assert target.box is not None and target.kick_target is not None  # set with the leg
             cfg = self._probe_config
             cap = cfg.max_reach * (1.0 + cfg.repoke_reach_gain * self.probe.poke_count(target.box))
             kick = KickRequest(target.kick_leg, target.kick_target, cap, cfg.kick_apex_height)
@@ -170,7 +174,8 @@ class Behaviour:
         ticks its last command is held. The command passes through the navigator's speed and
         rate limits like any other.
         """
-        safety = self.safety
+        safety, navigator = self.safety, self.navigator
+        assert safety is not None and navigator is not None  # _toward_goal checked the planner
         if not self._safety_active:
             self._safety_active = True
             self._safety_ticks = 0
@@ -178,8 +183,9 @@ class Behaviour:
         if self._safety_ticks % self._safety_every == 0:
             boxes = perceive()
             order = self._priority() if self._priority is not None else range(self._n_boxes)
-            self._safety_step = safety.step(self.navigator.reference(t), pelvis,
+            self._safety_step = safety.step(navigator.reference(t), pelvis,
                                             boxes.positions, boxes.velocities, order)
             require_finite("safety", "planner command [m/s]", self._safety_step.command)
         self._safety_ticks += 1
-        return self.navigator.limit(t, self._safety_step.command, self.frame)
+        assert self._safety_step is not None  # the planner's first tick came first
+        return navigator.limit(t, self._safety_step.command, self.frame)

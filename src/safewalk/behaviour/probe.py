@@ -136,6 +136,7 @@ class ProbePlanner:
         if self.phase == "approach":
             # Re-plan while approaching (the box may have been nudged); freeze at the kick.
             self._plan = self._plan_box(pelvis, box_positions[box], box_half_depths[box])
+        assert self._plan is not None  # planned on the approach, which every box begins with
         standoff, leg, target = self._plan
         if step_completed:
             self._steps_in_phase += 1

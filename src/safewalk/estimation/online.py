@@ -370,7 +370,7 @@ class OnlineEstimator:
         self.detectors = [ContactDetector() for _ in range(n)]
         self.recorder = WindowRecorder()
         self.estimates: dict[int, BoxEstimates] = {}
-        self.priority = PriorityOrder(margin=priority_margin)
+        self.priority: PriorityOrder[int] = PriorityOrder(margin=priority_margin)
         self.order: tuple[int, ...] = tuple(range(n))
         self.force = np.zeros(3)
         self.force_paper = np.zeros(3)

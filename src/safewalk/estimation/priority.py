@@ -14,13 +14,17 @@ controller's indices); their names are never read.
 from __future__ import annotations
 
 from collections.abc import Hashable, Mapping
+from typing import Generic, TypeVar
 
 from safewalk.estimation.mass import MassEstimate
 
 __all__ = ["PriorityOrder"]
 
+Id = TypeVar("Id", bound=Hashable)
+"""The type of the obstacle ids an order ranks (box indices, names)."""
 
-class PriorityOrder:
+
+class PriorityOrder(Generic[Id]):
     """Obstacle priority order, highest first, with hysteresis on estimated masses.
 
     Rules applied by :meth:`update`:
@@ -43,8 +47,8 @@ class PriorityOrder:
         if not margin >= 0.0:
             raise ValueError(f"margin must be >= 0, got {margin!r}")
         self._margin = float(margin)
-        self._order: tuple[Hashable, ...] = ()
-        self._known: frozenset[Hashable] = frozenset()
+        self._order: tuple[Id, ...] = ()
+        self._known: frozenset[Id] = frozenset()
 
     @property
     def margin(self) -> float:
@@ -52,11 +56,11 @@ class PriorityOrder:
         return self._margin
 
     @property
-    def order(self) -> tuple[Hashable, ...]:
+    def order(self) -> tuple[Id, ...]:
         """Obstacle ids, highest priority first, as of the last :meth:`update`."""
         return self._order
 
-    def update(self, estimates: Mapping[Hashable, MassEstimate]) -> tuple[Hashable, ...]:
+    def update(self, estimates: Mapping[Id, MassEstimate]) -> tuple[Id, ...]:
         """Re-rank the obstacles given their current estimates.
 
         Args:

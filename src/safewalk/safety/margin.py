@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 
 @dataclass(frozen=True)
@@ -85,13 +85,18 @@ def fit_margin(pelvis_distance: ArrayLike, planner_distance: ArrayLike, radius: 
                          "approaching it")
     reach = p[mask] - r[mask] - c[mask]
     planner_reach = phi[mask] - r[mask] - c[mask]
-    quantiles = (0.5, 0.9, 0.99)
     return MarginFit(
         extent=float(reach.max()),
         # D − d = ‖φ − B‖ − ‖p − B‖: how much farther from the obstacle the planner may be
         # than the pelvis, sample by sample.
         tracking_margin=max(float((planner_reach - reach).max()), 0.0),
         n_samples=int(mask.sum()),
-        reach_quantiles=tuple(float(q) for q in np.quantile(reach, quantiles)),
-        planner_reach_quantiles=tuple(float(q) for q in np.quantile(planner_reach, quantiles)),
+        reach_quantiles=_quantiles(reach),
+        planner_reach_quantiles=_quantiles(planner_reach),
     )
+
+
+def _quantiles(x: NDArray[np.float64]) -> tuple[float, float, float]:
+    """``x`` at the 50th, 90th and 99th percentiles."""
+    q50, q90, q99 = (float(q) for q in np.quantile(x, (0.5, 0.9, 0.99)))
+    return q50, q90, q99

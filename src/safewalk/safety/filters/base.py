@@ -51,9 +51,17 @@ class FilterSettings(Protocol):
     names against `FILTERS` without the filters depending on it.
     """
 
-    accel_max: float
-    weight: float
-    k_brake: float
+    @property
+    def accel_max(self) -> float:
+        """Bound |u_j| on the planner's acceleration per axis [m/s²]."""
+
+    @property
+    def weight(self) -> float:
+        """Weight of the paper's secondary relaxation δ² [1/m²]."""
+
+    @property
+    def k_brake(self) -> float:
+        """Gain of the brake fallback u = −k_brake φ̇ [1/s]."""
 
 
 Vector = NDArray[np.float64] | Sequence[float]

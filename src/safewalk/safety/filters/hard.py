@@ -34,4 +34,5 @@ class HardFilter(SafetyFilter):
         u, flag = self._solve_rows(self._eye, len(self._rows))
         if flag < 1:
             return self._fallback(vel, spans, (flag,), "conditions infeasible with the bounds")
-        return self._result(*u.tolist(), spans, (flag,), None)
+        u0, u1 = u.tolist()
+        return self._result(u0, u1, spans, (flag,), None)

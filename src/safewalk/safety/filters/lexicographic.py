@@ -132,7 +132,8 @@ class LexicographicFilter(SafetyFilter):
         u, flag = self._solve_rows(self._eye, m)
         flags = [flag]
         if flag >= 1:
-            return self._result(*u.tolist(), spans, tuple(flags), None)
+            u0, u1 = u.tolist()
+            return self._result(u0, u1, spans, tuple(flags), None)
 
         polygon = self._box
         for a0, a1, b in rows[spans[0][0] : spans[0][1]]:

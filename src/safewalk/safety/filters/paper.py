@@ -154,4 +154,5 @@ class PaperFilter(SafetyFilter):
         flags.append(flag)
         if flag < 1:
             return self._fallback(vel, spans, tuple(flags), "primary infeasible with the bounds")
-        return self._result(*u.tolist(), spans, tuple(flags), None)
+        u0, u1 = u.tolist()
+        return self._result(u0, u1, spans, tuple(flags), None)
