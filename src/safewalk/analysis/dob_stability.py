@@ -23,6 +23,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.optimize
@@ -244,6 +245,7 @@ def plot_stability_region(path: str | Path, sweeps: Mapping[str, MismatchSweep])
         ax.set_xlabel(f"true COM height z0 [m] (nominal {sweep.nominal.z0:g} m)")
         ax.set_ylabel(f"true single support T_SSP [s] (nominal {sweep.nominal.t_ssp:g} s)")
         ax.legend(loc="upper right")
+    assert image is not None  # one panel per sweep, at least one
     fig.colorbar(image, ax=list(axes), label="closed-loop spectral radius ρ [-]")
     out = Path(path)
     fig.savefig(out, dpi=110)
@@ -427,7 +429,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             f"grid stable {100 * sweeps[name].stable_fraction:.0f}%"
         )
     # Scenarios: a landing error, a COM velocity kick each step, a 10 % low true z0.
-    scenarios = {
+    scenarios: dict[str, dict[str, Any]] = {
         "matched d = 3 cm": {"d": 0.03},
         "unmatched w = [0, 5 cm/s]": {"w": (0.0, 0.05)},
         "true z0 0.9 x nominal": {"plant": replace(model, z0=0.9 * model.z0)},

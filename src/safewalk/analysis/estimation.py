@@ -71,7 +71,7 @@ def estimates_from_episode(episode: Episode, summary: dict[str, Any]) -> dict[st
         n = len(window) if window is not None else 0
         entry: dict[str, Any] = {"true_mass_kg": obstacle.mass_kg, "friction": obstacle.friction,
                                  "n_samples": n, "estimates": {}}
-        if n:
+        if window is not None and n:
             counts = _counts(n)
             entry["counts"] = list(counts)
             for method in ESTIMATORS:

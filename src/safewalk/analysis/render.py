@@ -192,8 +192,9 @@ class VideoRecorder:
         self.n_frames = 0
         self._body = (floating_base(model) if track_body is None
                       else model.body(track_body).id)
+        views: tuple[Literal["side", "top"], ...] = ("side", "top")
         self._cameras = {view: fixed_camera(view, model, width / height, course_center,
-                                            course_span) for view in ("side", "top")}
+                                            course_span) for view in views}
         self._track = _free_camera((0.0, 0.0, TRACK_HEIGHT), TRACK_DISTANCE, TRACK_AZIMUTH,
                                    TRACK_ELEVATION)
         self._smoothing = 1.0 - math.exp(-1.0 / (self.fps * TRACK_SMOOTHING_S))

@@ -53,7 +53,7 @@ class _StderrHandler(logging.StreamHandler):
     ``sys.stderr`` may be replaced between in-process calls of ``main`` (a test's capture).
     """
 
-    @property  # type: ignore[override]
+    @property
     def stream(self) -> Any:
         return sys.stderr
 

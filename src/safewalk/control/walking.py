@@ -114,6 +114,7 @@ class WalkingController:
     def _command_servos(self, data: mujoco.MjData) -> None:
         """Hand the tick's joint targets to the PD servos, for the steps until the next tick."""
         targets = self._targets
+        assert targets is not None  # set by the tick's stage
         self.servos.command(data, targets.kp, targets.kd, targets.q_des, targets.qdot_des,
                             targets.tau_ff)
 
@@ -123,6 +124,7 @@ class WalkingController:
 
     def _perceive(self) -> BoxView:
         """The perceived boxes now, checked finite (a NaN pose would poison every stage)."""
+        assert self.perception is not None  # a stage that perceives has a perception
         boxes = self.perception(self._data)
         require_finite("perception", "box positions [m]", boxes.positions)
         require_finite("perception", "box velocities [m/s]", boxes.velocities)
@@ -141,6 +143,7 @@ class WalkingController:
             step = self._walk_tick()
         state = self.gait.state
         interaction = self.interaction
+        assert state.last_step is not None and self._targets is not None  # reset, then a stage
         self.record = TickRecord(
             self.robot.time, self.frame.yaw,
             GaitSnapshot(state.mode, state.stance, state.step_count, state.last_step,
@@ -198,6 +201,7 @@ class WalkingController:
         require_finite("navigation", "desired velocity [m/s]", command.velocity)
         if self.interaction is not None and command.probe is not None:
             targets = self._targets
+            assert command.boxes is not None and targets is not None  # the probe's, last tick's
             pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(swing)]
             self.interaction.update(stance, command.boxes, command.probe.measured_box,
                                     pd_torque, targets.swing_error)

@@ -131,7 +131,7 @@ def study(n: int = 16, n_validate: int = 8, seed: int = 0, workers: int = 1,
                                 cat["approaching"] if approach_only else None, near=near)
     safety = replace(base.controller.safety, extent=round(fit.extent, 3),
                      tracking_margin=round(fit.tracking_margin, 3))
-    rounds = []
+    rounds: list[dict[str, Any]] = []
     next_seed = seed + n
     for _ in range(max_rounds):
         checked = replace(base, controller=replace(base.controller, safety=safety))

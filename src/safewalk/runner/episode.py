@@ -222,6 +222,7 @@ class Episode:
                     steps(m, d, chunk - 1)
                 ctrl.read_motors(d)
                 tick = first + chunk - 1  # the index of the tick's last simulation step
+                assert ctrl.record is not None  # set by the tick
                 account.update(tick, chunk, ctrl.record, ctrl.tau, ctrl.saturated, push)
                 reached = account.metrics.reached_time
                 if stop_after is not None and reached is not None and (

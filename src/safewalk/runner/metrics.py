@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from safewalk.control.record import TickRecord
 from safewalk.geometry import quat_yaw, wrap_angle
 from safewalk.kernel_types import F1, F2, I1, I8
+from safewalk.safety.planner import PlannerStep
 from safewalk.world.scene import Scene
 from safewalk.world.truth import (
     ContactForceReader,
@@ -204,7 +205,7 @@ class EpisodeAccount:
         self._near_goal_sq = (goal_tolerance * (1.0 + _GOAL_SLACK)) ** 2
         self._record: TickRecord | None = None
         self._min_h_row = _NAVIGATION
-        self._plan = None
+        self._plan: PlannerStep | None = None
         self._step_count = 0
 
     def update(self, tick: int, steps: int, record: TickRecord, tau: NDArray[np.float64],
@@ -251,10 +252,11 @@ class EpisodeAccount:
         gait = record.gait
         if gait.step_count != self._step_count:
             self._step_count = gait.step_count
+            assert gait.last_pivot is not None  # a foot has landed
             metrics.step_lengths_x.append(float(gait.last_step[0]))
             metrics.footsteps.append((float(d.time), float(gait.last_step[0]),
                                       float(gait.last_pivot[0]), float(gait.last_pivot[1])))
-            if observed:
+            if record.dob_estimate is not None:
                 _keep_max_abs(metrics.max_dob_estimate, record.dob_estimate)
         plan = record.command.safety
         if plan is not None and plan is not self._plan:

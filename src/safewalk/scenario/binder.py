@@ -145,7 +145,7 @@ def coerce(tp: Any, value: object, path: KeyPath, default: object) -> object:
             coerce(item_tp, item, (*path, i), dataclasses.MISSING)
             for i, (item_tp, item) in enumerate(zip(item_types, value, strict=True))
         )
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return build(tp, value, path)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):

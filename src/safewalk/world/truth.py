@@ -252,7 +252,8 @@ def robot_box_forces(
     return contact_forces_on(model, data, robot_geoms, box_geoms)
 
 
-def capsule_geoms(model: mujoco.MjModel, geoms: Sequence[int]) -> NDArray[np.intp]:
+def capsule_geoms(model: mujoco.MjModel,
+                  geoms: Sequence[int] | NDArray[np.integer]) -> NDArray[np.intp]:
     """The capsule collision geoms among ``geoms`` (those with a contype or conaffinity bit)."""
     out = [g for g in geoms
            if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
