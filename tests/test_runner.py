@@ -77,8 +77,11 @@ class SlowRecorder:
     FRAME_S = 0.03
     WRITE_S = 0.1
 
+    frames = 0  # captured by the last instance
+
     def __init__(self, model):
         self.calls = 0
+        SlowRecorder.frames = 0
 
     def __enter__(self):
         return self
@@ -88,8 +91,9 @@ class SlowRecorder:
 
     def maybe_capture(self, data):
         self.calls += 1
-        if self.calls % 40 == 1:  # 10 "frames" in 400 steps
+        if self.calls % 20 == 1:  # a "frame" every 20 calls (one per control tick)
             time.sleep(self.FRAME_S)
+            SlowRecorder.frames += 1
             return True
         return False
 
@@ -100,11 +104,12 @@ class SlowRecorder:
 
 
 def test_video_rendering_is_timed_apart_from_the_simulation(tmp_path):
-    scenario = load_scenario("flat", ["duration_s=0.2"])  # 400 steps of 0.5 ms
+    scenario = load_scenario("flat", ["duration_s=0.2"])  # 200 control ticks of 1 ms
     start = time.perf_counter()
     summary = run_episode(scenario, out_dir=tmp_path, video=SlowRecorder)
     elapsed = time.perf_counter() - start
-    rendering = 10 * SlowRecorder.FRAME_S + SlowRecorder.WRITE_S
+    assert SlowRecorder.frames >= 5
+    rendering = SlowRecorder.frames * SlowRecorder.FRAME_S + SlowRecorder.WRITE_S
     assert summary["render_time_s"] >= rendering
     # The simulation's wall time and real-time factor leave the rendering out.
     assert summary["wall_time_s"] <= elapsed - rendering

@@ -147,7 +147,7 @@ def fixed_camera(view: Literal["side", "top"], model: mujoco.MjModel, aspect: fl
 class VideoRecorder:
     """Renders frames of a simulation at a fixed video rate of simulated time.
 
-    Call :meth:`maybe_capture` after every simulation step; it renders only when the next
+    Call :meth:`maybe_capture` after every control tick (or step); it renders only when the next
     frame is due (a float comparison otherwise). :meth:`write` finishes the H.264 mp4 and moves
     it into place. Use it as a context manager (or call :meth:`close`) to release the OpenGL
     context, the encoder and its temporary file.
@@ -305,7 +305,7 @@ class VideoRecorder:
         if self._written:
             raise RuntimeError("the video was already written")
         if self._writer is None or self._tmpdir is None:
-            raise RuntimeError("no frame was captured; call maybe_capture after each step")
+            raise RuntimeError("no frame was captured; call maybe_capture after each tick")
         writer, self._writer = self._writer, None
         writer.close()
         self._written = True

@@ -1,7 +1,7 @@
-"""Per-step accounting of an episode: running metrics and the time-series log.
+"""Per-tick accounting of an episode: running metrics and the time-series log.
 
-After every simulation step the runner hands this module the controller's torques and its latest
-`TickRecord`, and the ground truth of the simulation (``safewalk.world.truth``): MuJoCo's
+After every control tick (its last simulation step) the runner hands this module the torques
+of that step and the controller's latest `TickRecord`, and the ground truth of the simulation (``safewalk.world.truth``): MuJoCo's
 contact forces and the robot's true geometry are read here for metrics only; the controller
 never sees them.
 """
@@ -116,7 +116,7 @@ class EpisodeMetrics:
     (during probing, when touching the boxes is the point), ``min_h_planner`` (at the safety
     planner's state), ``min_clearance`` and ``min_clearance_probing`` (the robot's true gap to
     each box's circumscribed cylinder). The first two are kept per box in ``true_min_h``
-    (rows `_NAVIGATION`, `_PROBING`), which `step_metrics_nb` updates every simulation step.
+    (rows `_NAVIGATION`, `_PROBING`), which `step_metrics_nb` updates every control tick.
     """
 
     nu: int
@@ -158,10 +158,10 @@ class EpisodeMetrics:
 class EpisodeAccount:
     """Accumulates the metrics, the force samples and the log of one episode.
 
-    :meth:`update` runs after every simulation step, while the controller's record changes
-    only on its control ticks: what follows from the record alone (footsteps, observer
-    maxima, the safety planner's record, force samples) is done once per record, and the
-    true per-step part (torques, goal, barrier at the true pelvis) by one compiled kernel.
+    :meth:`update` runs after every control tick: what follows from the record alone
+    (footsteps, observer maxima, the safety planner's record, force samples) is done once per
+    new record, and the sampled true state (torques, goal, barrier at the true pelvis) by one
+    compiled kernel.
 
     Args:
         scene: The episode's scene.
