@@ -1,9 +1,9 @@
 """Per-tick accounting of an episode: running metrics and the time-series log.
 
 After every control tick (its last simulation step) the runner hands this module the torques
-of that step and the controller's latest `TickRecord`, and the ground truth of the simulation (``safewalk.world.truth``): MuJoCo's
-contact forces and the robot's true geometry are read here for metrics only; the controller
-never sees them.
+of that step and the controller's latest `TickRecord`, and the ground truth of the simulation
+(``safewalk.world.truth``): MuJoCo's contact forces and the robot's true geometry are read here
+for metrics only; the controller never sees them.
 """
 
 from __future__ import annotations
