@@ -47,7 +47,8 @@ FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
 # MuJoCo's warnings that mean the simulation became invalid. On a bad acceleration MuJoCo
 # resets the state to the model's default pose and goes on, so a finite state alone is no proof.
-# Keyed by the warnings' integer values: indexing with the enum members costs ~10 µs each.
+# Keyed by the warnings' integer values: indexing a numpy array with an enum member costs
+# its __index__ call, twice a plain int's (0.8 against 0.3 µs).
 _BAD_STATE_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad qpos",
     int(mujoco.mjtWarning.mjWARN_BADQVEL): "bad qvel",

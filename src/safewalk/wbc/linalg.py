@@ -282,6 +282,18 @@ def nullspace_reduce_nb(basis: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _unset_indices(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """The indices where ``mask`` is False, in order, in the first k entries of a buffer; k."""
+    indices = np.empty(mask.shape[0], dtype=np.int64)
+    k = 0
+    for i in range(mask.shape[0]):
+        if not mask[i]:
+            indices[k] = i
+            k += 1
+    return indices, k
+
+
+@numba.njit(cache=True)
 def locked_nullspace_basis_nb(jh: np.ndarray, n: int) -> np.ndarray:
     """Orthonormal basis Z of null(J_h[:, :n]), locked joints taken out before the QR.
 
@@ -318,18 +330,8 @@ def locked_nullspace_basis_nb(jh: np.ndarray, n: int) -> np.ndarray:
         if count == 1:
             locked[last] = True
             lock_row[i] = True
-    free = np.empty(n, dtype=np.int64)
-    n_free = 0
-    for j in range(n):
-        if not locked[j]:
-            free[n_free] = j
-            n_free += 1
-    kept = np.empty(m, dtype=np.int64)
-    n_kept = 0
-    for i in range(m):
-        if not lock_row[i]:
-            kept[n_kept] = i
-            n_kept += 1
+    free, n_free = _unset_indices(locked)
+    kept, n_kept = _unset_indices(lock_row)
     if n_kept >= n_free:
         raise ValueError("locked_nullspace_basis_nb: J_h needs fewer rows than free dofs")
     sub = np.empty((n_kept, n_free))
