@@ -119,6 +119,7 @@ def test_no_import_cycles():
 @pytest.mark.parametrize("name", [n for n in MODULES if within(n, CONTROLLER_SIDE)])
 def test_the_controller_side_reads_no_ground_truth(name):
     assert "safewalk.world.truth" not in GRAPH[name]
+    assert "safewalk.world.contacts" not in GRAPH[name]
     tree = ast.parse(MODULES[name].read_text())
     used = {node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute)}
     used |= {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}

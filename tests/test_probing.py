@@ -97,3 +97,18 @@ def test_estimation_outputs_are_written(probed, tmp_path):
 def test_estimate_command_rejects_a_scenario_without_boxes(capsys):
     assert main(["estimate", "flat"]) == 2
     assert "no obstacles" in capsys.readouterr().err
+
+
+def test_contact_truth_names_the_kicking_feet(probed):
+    # Ground truth: each box is touched while probing, by the kicking swing foot, and the
+    # impulse it records is that of a kick (a few N·s), not a graze.
+    summary = probed["summary"]
+    probing = [e for e in summary["contacts"] if e["phase"] == "probing"]
+    for box in ("heavy", "light"):
+        kicks = [e for e in probing if e["box"] == box and e["leg_role"] == "swing"
+                 and e["body"].endswith("foot")]
+        assert kicks, box
+        assert max(e["impulse_ns"] for e in kicks) > 1.0
+        assert all(e["end_s"] >= e["start_s"] for e in kicks)
+    totals = summary["contact_impulse_ns"]
+    assert sum(totals["heavy"].values()) > 1.0 and sum(totals["light"].values()) > 1.0

@@ -20,6 +20,7 @@ from safewalk.control.record import TickRecord
 from safewalk.geometry import quat_yaw, wrap_angle
 from safewalk.kernel_types import F1, F2, I1, I8
 from safewalk.safety.planner import PlannerStep
+from safewalk.world.contacts import ContactLedger
 from safewalk.world.scene import Scene
 from safewalk.world.truth import (
     ContactForceReader,
@@ -191,8 +192,11 @@ class EpisodeAccount:
         self.force_samples: list[tuple] = []
         self.log: dict[str, list] = {key: [] for key in LOG_KEYS}
         self._capsules = capsule_geoms(model, layout.robot_geoms)
-        self._box_forces = ContactForceReader(model, layout.robot_geoms,
-                                              box_geoms(model, scene.box_bodies))
+        boxes = box_geoms(model, scene.box_bodies)
+        self._box_forces = ContactForceReader(model, layout.robot_geoms, boxes)
+        self.contacts = ContactLedger(model, layout.robot_geoms, boxes, scene.box_names,
+                                      layout.foot_geoms, layout.pelvis_body)
+        self._timestep = float(model.opt.timestep)
         # MjData's arrays keep their buffers for the life of the data: one view each suffices.
         self._qpos, self._xpos = data.qpos, data.xpos
         self._box_bodies = np.array(scene.box_bodies, dtype=np.intp)
@@ -229,6 +233,9 @@ class EpisodeAccount:
         if record is not self._record:
             self._record = record
             self._new_record(record)
+        gait = record.gait
+        self.contacts.update(self.data, steps * self._timestep, record.probing,
+                             gait.stance ^ 1 if gait.mode == "walk" else -1)
         goal_sq = step_metrics_nb(tau, metrics.max_torque, self._qpos, self._xpos,
                                   self._box_bodies, self._thresholds, self._h,
                                   metrics.true_min_h, self._min_h_row, self._goal)

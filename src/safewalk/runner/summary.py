@@ -73,6 +73,9 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "probe_done_time_s": record.probe_done_s if record is not None else None,
         "true_masses_kg": {o.name: o.mass_kg for o in scenario.obstacles},
         "obstacle_displacement_m": displacement,
+        "contacts": [event.as_dict() for event in account.contacts.events],
+        "contacts_dropped": account.contacts.dropped,
+        "contact_impulse_ns": account.contacts.totals(),
         "saturation_fraction": metrics.saturated_ticks / max(metrics.ticks, 1),
         "max_joint_torque_nm": float(metrics.max_torque.max()),
         "max_joint_torque_per_motor_nm": metrics.max_torque.round(2).tolist(),
@@ -90,12 +93,27 @@ def status_detail(status: str, reason: str, fault: dict[str, Any] | None, t: flo
     if status == "diverged" and fault is not None:
         return f"diverged at {fault['time_s']:.3f} s in {fault['layer']}: {fault['message']}"
     if status == "fell":
-        return f"fell at {t:.3f} s: {reason}"
+        return f"fell at {t:.3f} s: {reason}{_fall_contacts(summary, t)}"
     if status == "reached":
         return (f"reached the goal at {summary['time_to_goal_s']:.2f} s; final error "
                 f"{summary['goal_error_m']:.3f} m at {t:.2f} s")
     return (f"ran {t:.2f} s without reaching the goal (final error "
             f"{summary['goal_error_m']:.3f} m)")
+
+
+FALL_CONTACT_WINDOW_S = 2.0
+"""How long before a fall a robot–box contact is named in its status detail [s]."""
+
+
+def _fall_contacts(summary: dict[str, Any], t: float) -> str:
+    """The robot–box contacts of the last ``FALL_CONTACT_WINDOW_S`` before a fall at ``t``."""
+    recent = [e for e in summary["contacts"] if e["end_s"] >= t - FALL_CONTACT_WINDOW_S]
+    if not recent:
+        return f"; no robot-box contact in the {FALL_CONTACT_WINDOW_S:g} s before"
+    parts = [f"{e['leg_role'] + ' ' if e['leg_role'] else ''}{e['body']} on '{e['box']}' "
+             f"{e['start_s']:.2f}-{e['end_s']:.2f} s ({e['impulse_ns']:.1f} N·s, peak "
+             f"{e['peak_force_n']:.0f} N)" for e in recent[-3:]]
+    return "; before it: " + ", ".join(parts)
 
 
 def warnings(account: EpisodeAccount, report: InteractionReport | None,
