@@ -346,3 +346,19 @@ def test_step_planner_lqr_converges_at_spectral_rate():
     x0 = x_star + np.array([0.0, 0.01])
     open_loop = run_closed_loop(StepPlanner(REF, np.zeros(2)), x0, x_star, u_star, 3)
     assert open_loop[-1] > 10 * open_loop[0]
+
+
+@pytest.mark.parametrize("accel", [-1.5, 0.0, 0.8])
+def test_forced_preimpact_solves_the_forced_lip(accel):
+    # ẍ = λ² x + a integrated finely against the closed form.
+    from safewalk.gait.hlip import predict_preimpact_forced
+
+    lam, p, v, t = 3.4, 0.05, 0.2, 0.3
+    x, xd, dt = p, v, 1e-5
+    for _ in range(round(t / dt)):
+        xdd = lam * lam * x + accel
+        x, xd = x + xd * dt + 0.5 * xdd * dt * dt, xd + xdd * dt
+    p_pre, v_pre = predict_preimpact_forced(p, v, accel, t, lam)
+    assert (p_pre, v_pre) == pytest.approx((x, xd), abs=1e-4)
+    if accel == 0.0:
+        assert (p_pre, v_pre) == pytest.approx(predict_preimpact(p, v, t, lam))

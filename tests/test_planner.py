@@ -118,3 +118,25 @@ def test_fixed_order_overrides_the_learnt_one():
     planner.reset(np.zeros(2), np.zeros(2))
     step = planner.step(np.array([3.2, 0.0]), np.zeros(2), boxes, np.zeros((2, 2)), (0, 1))
     assert step.levels == ((1,), (0,))
+
+
+def test_forward_cap_scales_the_plan_and_keeps_the_primary_barrier():
+    # The paper's gap, with the plan's speed along the heading capped at 0.05 m/s: the plan
+    # moves no faster than that along x, in the direction the filter chose, and the primary
+    # barrier holds as without the cap.
+    boxes = np.array([[1.0, -0.4], [1.0, 0.4]])
+    config = SafetyConfig()
+    planner = SafetyPlanner(config, [RADIUS] * 2, speed_max=0.5, position_gain=1.0)
+    planner.reset(np.zeros(2), np.zeros(2))
+    h_min = np.inf
+    for k in range(round(10.0 * config.rate_hz)):
+        step = planner.step(np.array([3.2, 0.0]), planner.position, boxes, np.zeros_like(boxes),
+                            (0, 1), forward_cap=0.05)
+        assert step.velocity[0] <= 0.05 + 1e-12
+        h_min = min(h_min, step.h[0])
+    assert h_min > -1e-3
+    # The position integrates the filtered acceleration before the cap: a step's worth ahead.
+    assert 0.4 < planner.position[0] < 0.52
+    stopped = planner.step(np.array([3.2, 0.0]), planner.position, boxes, np.zeros_like(boxes),
+                           (0, 1), forward_cap=0.0)
+    assert np.allclose(stopped.velocity, 0.0)

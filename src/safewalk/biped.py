@@ -42,7 +42,9 @@ class Biped(Protocol):
         gear: Gear ratio of each motor, joint torque = gear × command (nu,).
         ctrl_max: Motor command limit, motor side (nu,) [N·m].
         foot_radius: Height of the tracked foot point above the floor when the foot rests
-            on it [m].
+            on it [m]; also the foot's half width.
+        foot_half_length: Half length of the foot's sole from its tracked point, toe to heel
+            [m].
         foot_home_quat: Orientation of each foot in the home pose, robot facing +x (2, 4).
         pivot_to_point: Horizontal offset from the H-LIP pivot to the tracked swing point of a
             foot at home, robot facing +x, per leg (2, 2) [m].
@@ -83,6 +85,7 @@ class Biped(Protocol):
     gear: FloatArray
     ctrl_max: FloatArray
     foot_radius: float
+    foot_half_length: float
     foot_home_quat: FloatArray
     pivot_to_point: FloatArray
 

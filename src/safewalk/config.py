@@ -121,6 +121,14 @@ _SAFETY_RANGES = {
     "max_lead": positive(10.0, "m"), "extent": Range(0.0, 2.0, "m"),
     "tracking_margin": Range(0.0, 1.0, "m"), "k_brake": positive(1e3, "1/s"),
 }
+_FOOTHOLD_RANGES = {
+    "clearance": Range(0.0, 0.5, "m"), "push_depth": Range(0.0, 0.5, "m"),
+    "stop_depth": Range(-0.5, 0.5, "m"), "push_force_gain": Range(0.0, 10.0),
+    "contact_tolerance": Range(0.0, 0.5, "m"), "poke_trigger": Range(0.0, 1.0, "m"),
+    "poke_interval_steps": Range(0, 100, "steps"), "min_overlap": Range(-0.5, 0.5, "m"),
+    "slow_horizon": Range(0.0, 5.0, "m"),
+    "slow_gain": Range(0.0, 100.0, "1/s"),
+}
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10)}
 
 
@@ -299,6 +307,62 @@ class RatesConfig:
         ratio = self.pd_hz / self.planner_hz
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ValueError("controller.rates.planner_hz must divide controller.rates.pd_hz")
+
+
+@dataclass(frozen=True)
+class FootholdConfig:
+    """Contact-aware stepping near the boxes (``safewalk.gait.footholds``); off by default.
+
+    Only for the methods that perceive the boxes (``cbf``, ``cbf-dob``), after probing (the
+    probe's kicks and its steps are left alone). Off by default: on the paper's draws it turns
+    most falls at the boxes into safe stops in front of them (``timeout``), but it pushes too
+    slowly, so the built-in paper scenario stops short of its goal too (README, Limits).
+
+    Attributes:
+        enabled: Turn the stage on.
+        slow_horizon: The safety planner's speed along the heading is capped within this
+            distance of a box ahead of the planned foot lanes [m]; 0 turns the cap off.
+        slow_gain: The cap's gain k in v ≤ k (d + stop_depth), d the lane's clear path [1/s].
+        stop_depth: How far into a box's grown footprint the lanes may reach before the plan
+            stops [m]; > 0 lets the walking feet push, 0 leaves the push to the pokes.
+        min_overlap: A foot lane counts as blocked by a box only when the foot would overlap
+            the box's face by this much; a lighter brush of its side is left to the gait [m].
+        push_pokes: Push a box the plan has stopped at (any but the first in the barrier
+            order) with pokes of the foot in its lane, the probe's kick aimed ``push_depth``
+            past the near face.
+        poke_trigger: Clear path of a lane below which a poke is made [m].
+        poke_interval_steps: Steps between the end of one poke and the next [-].
+        push_depth: How far past the near face a poke aims the foot centre [m]; with
+            ``clip_landing``, how far past the entry of a pushable box's grown footprint a
+            landing point may go.
+        model_push: While the swing foot touches a pushable box, its slide force μ m̂ g
+            (declared μ, estimated mass) acts against the walk in the H-LIP's pre-impact
+            prediction (``hlip.predict_preimpact_forced``).
+        push_force_gain: κ on that force [-].
+        contact_tolerance: How far short of touching the foot already counts as pushing [m].
+        clip_landing: Also move every landing point out of the boxes' grown footprints
+            (measured harmful: a step cut short mid-swing leaves the COM ahead of the foot,
+            and a face-on push at 8 kg fell with it and reached the goal without).
+        clearance: Gap a foot keeps from a box in the grown footprints [m].
+    """
+
+    enabled: bool = False
+    slow_horizon: float = 0.6
+    slow_gain: float = 1.0
+    stop_depth: float = 0.0
+    min_overlap: float = 0.04
+    push_pokes: bool = True
+    poke_trigger: float = 0.05
+    poke_interval_steps: int = 2
+    push_depth: float = 0.06
+    model_push: bool = True
+    push_force_gain: float = 1.0
+    contact_tolerance: float = 0.02
+    clip_landing: bool = False
+    clearance: float = 0.03
+
+    def __post_init__(self) -> None:
+        _check_ranges("footholds", self, _FOOTHOLD_RANGES)
 
 
 @dataclass(frozen=True)
@@ -511,6 +575,7 @@ class ControllerConfig:
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     dob: DobConfig = field(default_factory=DobConfig)
+    footholds: FootholdConfig = field(default_factory=FootholdConfig)
 
     def __post_init__(self) -> None:
         ratio = self.rates.planner_hz / self.safety.rate_hz

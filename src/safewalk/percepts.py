@@ -20,9 +20,11 @@ class BoxView(NamedTuple):
         velocities: Box linear velocities, world (n, 3) [m/s].
         half_depths: Half extent of each box footprint along the robot's heading (n,) [m].
         half_sizes: Half edge lengths of each footprint (n, 2) [m].
+        yaws: Box yaws (n,) [rad].
     """
 
     positions: NDArray[np.float64]
     velocities: NDArray[np.float64]
     half_depths: NDArray[np.float64]
     half_sizes: NDArray[np.float64]
+    yaws: NDArray[np.float64]

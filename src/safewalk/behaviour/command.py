@@ -16,6 +16,7 @@ MuJoCo-free: the boxes come from a ``perceive`` callable, the barrier order from
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -33,6 +34,8 @@ from safewalk.safety.planner import PlannerStep, SafetyPlanner
 
 Perceive = Callable[[], BoxView]
 """Perceives the boxes now (each call is one observation, noise included)."""
+ForwardCap = Callable[[NDArray[np.float64]], float]
+"""Largest speed along the heading for a plan at a position x, y [m] → [m/s]."""
 
 
 class VelocityCommand(NamedTuple):
@@ -113,7 +116,7 @@ class Behaviour:
             self.probe.kick_finished()
 
     def command(self, t: float, pelvis: NDArray[np.float64], step_count: int,
-                perceive: Perceive) -> VelocityCommand:
+                perceive: Perceive, forward_cap: ForwardCap | None = None) -> VelocityCommand:
         """This tick's command.
 
         Args:
@@ -121,6 +124,8 @@ class Behaviour:
             pelvis: Pelvis x, y [m].
             step_count: Steps completed so far (the probe counts steps at a standoff).
             perceive: Perceives the boxes (called only when a stage needs them).
+            forward_cap: Bounds the safety planner's speed along the heading at its planned
+                position (the footholds' clear path), or None.
 
         Returns:
             The command.
@@ -129,17 +134,17 @@ class Behaviour:
             ControlFault: The safety planner's command is not finite (layer ``safety``).
         """
         if self.probe is None or self.probe.done:
-            command = self._toward_goal(t, pelvis, perceive)
+            command = self._toward_goal(t, pelvis, perceive, forward_cap=forward_cap)
         else:
             command = self._probing(t, pelvis, step_count, perceive)
         self._last = command
         return command
 
     def _toward_goal(self, t: float, pelvis: NDArray[np.float64], perceive: Perceive,
-                     probe: ProbeTarget | None = None,
-                     boxes: BoxView | None = None) -> VelocityCommand:
+                     probe: ProbeTarget | None = None, boxes: BoxView | None = None,
+                     forward_cap: ForwardCap | None = None) -> VelocityCommand:
         if self.safety is not None:
-            velocity = self._safe_velocity(t, pelvis, perceive)
+            velocity = self._safe_velocity(t, pelvis, perceive, forward_cap)
             return VelocityCommand(velocity, "safety", self._safety_step, probe, boxes, None)
         assert self.navigator is not None  # built by reset()
         velocity = self.navigator.desired_velocity(t, pelvis, self.frame)
@@ -166,8 +171,8 @@ class Behaviour:
             kick = KickRequest(target.kick_leg, target.kick_target, cap, cfg.kick_apex_height)
         return VelocityCommand(velocity, "probe", self._safety_step, target, boxes, kick)
 
-    def _safe_velocity(self, t: float, pelvis: NDArray[np.float64],
-                       perceive: Perceive) -> NDArray[np.float64]:
+    def _safe_velocity(self, t: float, pelvis: NDArray[np.float64], perceive: Perceive,
+                       forward_cap: ForwardCap | None = None) -> NDArray[np.float64]:
         """Heading-frame velocity command from the CBF safety planner (at its own rate).
 
         The planner starts at the pelvis with the last command as its velocity; between its
@@ -183,8 +188,9 @@ class Behaviour:
         if self._safety_ticks % self._safety_every == 0:
             boxes = perceive()
             order = self._priority() if self._priority is not None else range(self._n_boxes)
+            cap = forward_cap(safety.position) if forward_cap is not None else math.inf
             self._safety_step = safety.step(navigator.reference(t), pelvis,
-                                            boxes.positions, boxes.velocities, order)
+                                            boxes.positions, boxes.velocities, order, cap)
             require_finite("safety", "planner command [m/s]", self._safety_step.command)
         self._safety_ticks += 1
         assert self._safety_step is not None  # the planner's first tick came first

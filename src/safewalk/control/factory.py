@@ -11,10 +11,12 @@ import numpy as np
 
 from safewalk.behaviour.command import Behaviour
 from safewalk.behaviour.probe import ProbePlanner
+from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition
 from safewalk.control.walking import WalkingController
 from safewalk.estimation.interaction import InteractionSensing
 from safewalk.estimation.online import OnlineEstimator
+from safewalk.gait.footholds import FootholdGuard
 from safewalk.gait.scheduler import GaitScheduler
 from safewalk.gait.stepping import SteppingLaw
 from safewalk.geometry import HeadingFrame
@@ -88,10 +90,24 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
                                np.random.default_rng([seed, 1]))
         perception = BoxPerception(observer, [o.size[:2] for o in obstacles],
                                    scenario.start_yaw)
+    priority = (lambda: interaction.order) if interaction else None
     behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
                           safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
-                          len(obstacles),
-                          priority=(lambda: interaction.order) if interaction else None)
+                          len(obstacles), priority=priority)
+    box_contact = None
+    if safety is not None and cfg.footholds.enabled:
+        guard = FootholdGuard(cfg.footholds, scenario.start_yaw, robot.foot_half_length,
+                              robot.foot_radius)
+        planner = safety
+
+        def barrier_order() -> tuple[int, ...]:
+            """The order the safety planner ranks the barriers in (its fixed one, if set)."""
+            return planner.fixed_order or (tuple(interaction.order) if interaction
+                                           else tuple(range(len(obstacles))))
+
+        box_contact = BoxContact(guard, frame, cfg.hlip.step_width, robot.mass,
+                             (cfg.probe.max_reach, cfg.probe.kick_apex_height), barrier_order,
+                             interaction)
     composition = Composition(
         probing=probing, safety_filter=cfg.safety.filter if safety is not None else None,
         planner_margins=tuple(safety.margins) if safety is not None else None,
@@ -99,4 +115,5 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     servos = PdServos(scene.model, robot.gear, robot.ctrl_max)
     return WalkingController(robot, servos, frame, gait, stepping, wbc, behaviour, interaction,
                              perception, composition,
-                             round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt)
+                             round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt,
+                             box_contact)

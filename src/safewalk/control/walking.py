@@ -15,6 +15,8 @@ values handed on are checked finite (``safewalk.faults``):
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
       → behaviour: probing / goal / safety planner → velocity command        [navigation]
       → interaction sensing (while probing)
+      → box box_contact (optional, after probing): the plan's speed cap ahead of the feet,
+        push pokes, the push in the H-LIP (BoxContact)
       → stepping law: step of the current swing (SteppingLaw.plan)            [gait]
       → swing reference (GaitScheduler) → whole-body controller → joint targets  [wbc]
       → TickRecord
@@ -32,6 +34,7 @@ import numpy as np
 
 from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
 from safewalk.biped import Biped
+from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition, GaitSnapshot, TickRecord
 from safewalk.estimation.interaction import InteractionReport, InteractionSensing
 from safewalk.faults import ControlFault, all_finite, require_finite
@@ -56,6 +59,8 @@ class WalkingController:
         behaviour: Probing, navigation and the safety planner.
         interaction: The estimator's input stage, with probing (else None).
         perception: The boxes as perceived, when a stage needs them (else None).
+        box_contact: The contact-aware stepping stage near the boxes, after probing (else None;
+            needs ``perception``).
         composition: Which stages these are (for the record's readers).
         control_every: Simulation steps per control tick.
         sim_dt: Simulation step [s].
@@ -70,7 +75,8 @@ class WalkingController:
                  stepping: SteppingLaw, wbc: WholeBodyController, behaviour: Behaviour,
                  interaction: InteractionSensing | None,
                  perception: Callable[[mujoco.MjData], BoxView] | None,
-                 composition: Composition, control_every: int, sim_dt: float) -> None:
+                 composition: Composition, control_every: int, sim_dt: float,
+                 box_contact: BoxContact | None = None) -> None:
         self.robot = robot
         self.servos = servos
         self.frame = frame
@@ -83,6 +89,9 @@ class WalkingController:
         self.composition = composition
         self.control_every = control_every
         self.control_dt = control_every * sim_dt
+        if box_contact is not None and perception is None:
+            raise ValueError("the box-contact stage needs the boxes' perception")
+        self.box_contact = box_contact
         self.record: TickRecord | None = None
         self._targets: JointTargets | None = None
         self._command: VelocityCommand = REST
@@ -171,6 +180,8 @@ class WalkingController:
         robot, gait = self.robot, self.gait
         gait.start_swing(self.frame, robot.swing_point[gait.state.swing], self._command.kick)
         self.stepping.start_step(robot.time, robot.com[:2].copy())
+        if self.box_contact is not None:
+            self.box_contact.swing_started(gait.kicking, gait.state.step_count)
 
     def _touchdown(self) -> None:
         """The swing foot landed: stepping update, stance switch, next swing."""
@@ -195,9 +206,13 @@ class WalkingController:
             self._touchdown()
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
-        x_pre = stepping.preimpact(frame, robot.com, robot.com_velocity, pivot, state.step_time)
+        box_contact = self.box_contact if not self.behaviour.probing else None
+        if box_contact is not None:
+            box_contact.perceive(self._perceive())
+        forward_cap = (box_contact.forward_cap if box_contact is not None
+                       and box_contact.config.slow_horizon > 0.0 else None)
         command = self.behaviour.command(robot.time, robot.pelvis_xy, state.step_count,
-                                         self._perceive)
+                                         self._perceive, forward_cap)
         require_finite("navigation", "desired velocity [m/s]", command.velocity)
         if self.interaction is not None and command.probe is not None:
             targets = self._targets
@@ -205,9 +220,19 @@ class WalkingController:
             pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(swing)]
             self.interaction.update(stance, command.boxes, command.probe.measured_box,
                                     pd_torque, targets.swing_error)
+        accel = (0.0, 0.0)
+        if box_contact is not None:
+            accel = box_contact.push_acceleration(robot.swing_point[swing])
+            if box_contact.config.push_pokes:
+                command = box_contact.poke(command, robot.com, state.step_count)
         self._command = command
+        x_pre = stepping.preimpact(frame, robot.com, robot.com_velocity, pivot, state.step_time,
+                                   accel)
         step = stepping.plan(x_pre, command.velocity, swing)
         require_finite("gait", "step lengths [m]", (step.x, step.y))
+        if box_contact is not None and box_contact.config.clip_landing:
+            step = box_contact.clear_landing(step, pivot, robot.pivot_to_point[swing],
+                                         gait.swing_start)
         reference = gait.swing_reference(frame, pivot, (step.x, step.y),
                                          robot.pivot_to_point[swing])
         self._set_targets(self.wbc.single_support(stance, reference))

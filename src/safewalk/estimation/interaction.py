@@ -25,6 +25,7 @@ from safewalk.estimation.online import (
     contact_force_from_residual,
 )
 from safewalk.estimation.samples import ContactWindow
+from safewalk.geometry import GRAVITY
 from safewalk.percepts import BoxView
 
 ACCELERATION_CUTOFF_HZ = 40.0
@@ -86,6 +87,16 @@ class InteractionSensing:
     def order(self) -> tuple[int, ...]:
         """Box indices by priority, highest first."""
         return self.estimator.order
+
+    def slide_force(self, box: int) -> float | None:
+        """μ m̂ g of a probed box [N]: the force that slides it, from its estimated mass.
+
+        None while its mass is unknown (not probed yet, or it did not slide).
+        """
+        estimates = self.estimator.estimates.get(box)
+        if estimates is None or estimates.best.mass_kg is None:
+            return None
+        return self.estimator.frictions[box] * estimates.best.mass_kg * GRAVITY
 
     def update(self, stance: int, boxes: BoxView, measured_box: int | None,
                pd_torque: NDArray[np.float64], swing_error: float) -> None:

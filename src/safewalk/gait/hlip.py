@@ -156,6 +156,29 @@ def predict_preimpact(
     return lip_flow(p, v, np.maximum(time_left, 0.0), lam)
 
 
+def predict_preimpact_forced(p: float, v: float, accel: float, time_left: float,
+                             lam: float) -> tuple[float, float]:
+    """The pre-impact state under a constant external acceleration over the rest of the step.
+
+    With a force F on the robot, ẍ = λ² x + a (a = F/M): in the shifted coordinate
+    x̃ = x + a/λ² this is the plain LIP, so (p⁻, v⁻) = lip_flow(p + a/λ², v) − (a/λ², 0). A
+    push of F resisting the walk is a pivot moved a/λ² = F z₀/(M g) ahead.
+
+    Args:
+        p: Current COM position relative to the stance foot [m].
+        v: Current COM velocity [m/s].
+        accel: External acceleration a [m/s²] (0: :func:`predict_preimpact`).
+        time_left: Time until the nominal end of the SSP [s].
+        lam: Pendulum rate λ [1/s].
+
+    Returns:
+        Predicted pre-impact ``(p⁻, v⁻)`` [m, m/s].
+    """
+    shift = accel / (lam * lam)
+    p_pre, v_pre = lip_flow(p + shift, v, max(time_left, 0.0), lam)
+    return p_pre - shift, v_pre
+
+
 def spectral_radius(M: ArrayLike) -> float:
     """Largest eigenvalue magnitude max|eig(M)| of a square matrix (< 1 ⇔ Schur stable)."""
     matrix = np.asarray(M, dtype=float)

@@ -222,6 +222,17 @@ class GaitScheduler:
         )
         self._lifted = False
 
+    @property
+    def kicking(self) -> bool:
+        """Whether the current swing is a kick (a poke superimposed on it)."""
+        return self._kick_step is not None and self._kick_step == self.state.step_count
+
+    @property
+    def swing_start(self) -> NDArray[np.float64]:
+        """The current swing's lift-off point, world (3,) [m] (read-only)."""
+        assert self._trajectory is not None  # start_swing() came first
+        return self._trajectory.start
+
     def swing_reference(self, frame: HeadingFrame, pivot: NDArray[np.float64],
                         step: tuple[float, float],
                         pivot_to_point: NDArray[np.float64]) -> SwingReference:

@@ -31,6 +31,7 @@ from safewalk.gait.hlip import (
     p1_orbit,
     p2_orbit,
     predict_preimpact,
+    predict_preimpact_forced,
 )
 from safewalk.geometry import HeadingFrame
 
@@ -59,11 +60,14 @@ class StepPlan(NamedTuple):
         y: Lateral step after the limits [m].
         correction: The observers' part of it before the limits, (sagittal, lateral) [m];
             zeros without observers.
+        blocked_by: The box whose footprint shortened the step (``safewalk.gait.footholds``),
+            or −1.
     """
 
     x: float
     y: float
     correction: tuple[float, float]
+    blocked_by: int = -1
 
 
 class SteppingLaw:
@@ -127,7 +131,7 @@ class SteppingLaw:
 
     def preimpact(self, frame: HeadingFrame, com: NDArray[np.float64],
                   com_velocity: NDArray[np.float64], pivot: NDArray[np.float64],
-                  step_time: float) -> Preimpact:
+                  step_time: float, accel: tuple[float, float] = (0.0, 0.0)) -> Preimpact:
         """Pre-impact state per plane, predicted to the nominal end of the step.
 
         The COM relative to the stance pivot in the heading frame, flowed in closed form for
@@ -140,6 +144,9 @@ class SteppingLaw:
             com_velocity: COM velocity, world (3,) [m/s].
             pivot: Stance pivot, world (≥ 2,) [m].
             step_time: Time since the step began [s].
+            accel: An external acceleration expected for the rest of the step, heading frame
+                (sagittal, lateral) [m/s²] (a push the robot makes: ``hlip.
+                predict_preimpact_forced``); zero for none.
 
         Returns:
             The predicted pre-impact state.
@@ -147,6 +154,9 @@ class SteppingLaw:
         p_x, p_y = frame.local(float(com[0] - pivot[0]), float(com[1] - pivot[1]))
         v_x, v_y = frame.local(float(com_velocity[0]), float(com_velocity[1]))
         lam, time_left = self.model.lam, self.config.t_ssp - step_time
+        if accel[0] != 0.0 or accel[1] != 0.0:
+            return Preimpact(*predict_preimpact_forced(p_x, v_x, accel[0], time_left, lam),
+                             *predict_preimpact_forced(p_y, v_y, accel[1], time_left, lam))
         return Preimpact(*predict_preimpact(p_x, v_x, time_left, lam),
                          *predict_preimpact(p_y, v_y, time_left, lam))
 

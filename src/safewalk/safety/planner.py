@@ -123,8 +123,12 @@ class SafetyPlanner:
 
     def step(self, reference: NDArray[np.float64], pelvis: NDArray[np.float64],
              centres: NDArray[np.float64], obstacle_velocities: NDArray[np.float64],
-             order: Sequence[int]) -> PlannerStep:
+             order: Sequence[int], forward_cap: float = math.inf) -> PlannerStep:
         """Advance one planner tick.
+
+        ``forward_cap`` bounds the planned velocity's part along the heading by scaling the
+        whole velocity (never by turning it): with h ≥ 0, scaling v by s ∈ [0, 1] scales
+        ḣ = ∇h·v by s, so every barrier condition ḣ ≥ −α(h) the filter met still holds.
 
         Args:
             reference: Goal reference position p^{R,d}(t) [m].
@@ -132,6 +136,8 @@ class SafetyPlanner:
             centres: Perceived obstacle centres (n, ≥2) [m].
             obstacle_velocities: Perceived obstacle velocities (n, ≥2) [m/s].
             order: Obstacle indices, highest priority first (every obstacle once).
+            forward_cap: Largest planned speed along the heading [m/s], ≥ 0 (the feet's clear
+                path ahead, ``safewalk.control.walking``); inf: none.
 
         Returns:
             The command for the robot and the tick's record.
@@ -161,6 +167,9 @@ class SafetyPlanner:
         dt = self.dt
         self.position = phi + phi_dot * dt + 0.5 * u * dt * dt
         self.velocity = self._clip_velocity(phi_dot + u * dt)
+        forward = self._frame.cos * self.velocity[0] + self._frame.sin * self.velocity[1]
+        if forward > forward_cap:
+            self.velocity *= max(forward_cap, 0.0) / forward
         for i, barrier in enumerate(barriers):
             h[i] = barrier.value(self.position)
         command = self.velocity + cfg.tracking_gain * (self.position - np.asarray(pelvis[:2]))

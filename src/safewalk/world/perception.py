@@ -248,4 +248,5 @@ class BoxPerception:
         """The boxes at ``data.time``."""
         seen = self._observer.observe(data)
         return BoxView(seen.position, seen.linear_velocity,
-                       half_depths_nb(seen.yaw, self._heading, self._sizes), self._half_sizes)
+                       half_depths_nb(seen.yaw, self._heading, self._sizes), self._half_sizes,
+                       seen.yaw)

@@ -2,11 +2,13 @@
 
 The report is a pure function of the episode records (sorted by episode and method, wall-clock
 fields unused), so an interrupted and resumed sweep reports exactly what an uninterrupted one
-does. Rates carry 95 % Wilson intervals; success is also binned by mass ratio and by friction::
+does. Rates carry 95 % Wilson intervals; success is also binned by mass ratio, by friction and
+by the force that slides the lighter box, μ m g (falls too), and reported apart over the draws
+whose lighter box needs at most ``PUSHABLE_FORCE_N`` to slide::
 
     report.json     per method: the rates, median time to goal, the binned success
     report.md       the same as tables
-    success_vs_mass_ratio.png, success_vs_friction.png
+    success_vs_mass_ratio.png, success_vs_friction.png, success_vs_slide_force.png
 """
 
 from __future__ import annotations
@@ -31,6 +33,28 @@ _Z95 = 1.959963984540054
 """Standard normal quantile of 0.975 (two-sided 95 %)."""
 _MAX_BINS = 6
 _EPISODES_PER_BIN = 10
+GRAVITY = 9.81
+PUSHABLE_FORCE_N = 60.0
+"""Slide force μ m g of the lighter box up to which a draw counts as pushable [N]."""
+SLIDE_FORCE = "lighter_slide_force_n"
+"""The binned quantity derived from a draw: the lightest box's μ m g [N]."""
+
+
+def lighter_slide_force(params: Mapping[str, Any]) -> float | None:
+    """μ m g of a draw's lightest box [N]; None with fewer than two boxes."""
+    boxes = list((params.get("obstacles") or {}).values())
+    if len(boxes) < 2:
+        return None
+    lightest = min(boxes, key=lambda b: b["mass_kg"])
+    return float(lightest["friction"] * lightest["mass_kg"] * GRAVITY)
+
+
+def _value(record: Mapping[str, Any], param: str) -> float | None:
+    """A drawn parameter of a record, or the derived slide force."""
+    if param == SLIDE_FORCE:
+        return lighter_slide_force(record["params"])
+    value = record["params"].get(param)
+    return None if value is None else float(value)
 
 
 def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
@@ -70,7 +94,7 @@ def _rate(flags: Sequence[bool]) -> dict[str, Any] | None:
 
 
 def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    violations, orders, times = [], [], []
+    violations, orders, times, touched = [], [], [], []
     for r in records:
         heavier = r["params"]["heavier"]
         h = (r.get("min_h") or {}).get(heavier)
@@ -81,6 +105,10 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             orders.append(priority[0] == heavier)
         if r.get("reached_goal") and r.get("time_to_goal_s") is not None:
             times.append(r["time_to_goal_s"])
+        if heavier is not None and "contacts" in r:
+            touched.append(any(e["box"] == heavier and e["phase"] == "navigation"
+                               for e in r["contacts"]))
+    pushable = [r for r in records if (_value(r, SLIDE_FORCE) or math.inf) <= PUSHABLE_FORCE_N]
     return {
         "episodes": len(records),
         "statuses": dict(sorted(Counter(str(r.get("status")) for r in records).items())),
@@ -89,14 +117,17 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "primary_cbf_violation": _rate(violations),
         "mass_order_accuracy": _rate(orders),
         "median_time_to_goal_s": statistics.median(times) if times else None,
+        "heavier_touched_after_probing": _rate(touched),
+        "pushable": {"max_slide_force_n": PUSHABLE_FORCE_N,
+                     "success": _rate([bool(r.get("reached_goal")) for r in pushable]),
+                     "fall": _rate([bool(r.get("fell")) for r in pushable])},
     }
 
 
 def _binned(records: Sequence[Mapping[str, Any]], methods: Sequence[str], param: str,
-            ) -> dict[str, Any]:
-    """Success per method in bins of one drawn parameter (equal-count bins over episodes)."""
-    values = {r["episode"]: r["params"][param] for r in records
-              if r["params"].get(param) is not None}
+            outcome: str = "reached_goal") -> dict[str, Any]:
+    """An outcome's rate per method in bins of one drawn parameter (equal-count bins)."""
+    values = {r["episode"]: v for r in records if (v := _value(r, param)) is not None}
     if not values:
         return {"edges": [], "methods": {m: [] for m in methods}}
     ordered = np.array(sorted(values.values()))
@@ -110,7 +141,7 @@ def _binned(records: Sequence[Mapping[str, Any]], methods: Sequence[str], param:
         for r in records:
             if r["method"] == method and r["episode"] in values:
                 index = int(np.searchsorted(edges[1:-1], values[r["episode"]], side="right"))
-                flags[index].append(bool(r.get("reached_goal")))
+                flags[index].append(bool(r.get(outcome)))
         out[method] = [_rate(f) for f in flags]
     return {"edges": edges.tolist(), "methods": out}
 
@@ -131,8 +162,12 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         ``episodes`` (count), ``methods`` (per method: ``episodes``, ``statuses``, ``success``,
         ``fall``, ``primary_cbf_violation`` (min h of the heavier box < 0),
         ``mass_order_accuracy`` (first of ``priority`` is the heavier box),
-        ``median_time_to_goal_s`` of the successes) and ``bins`` (success per method over
-        ``mass_ratio`` and ``mean_friction`` bins).
+        ``median_time_to_goal_s`` of the successes, ``heavier_touched_after_probing`` (a
+        robot–box contact on the heavier box after probing, from the contact truth), and
+        ``pushable``: success and fall over the draws whose lighter box slides at
+        ≤ ``PUSHABLE_FORCE_N``), ``bins`` (success per method over ``mass_ratio``,
+        ``mean_friction`` and ``lighter_slide_force_n`` bins) and ``fall_bins`` (falls over
+        the slide-force bins).
     """
     ordered = sorted(records, key=lambda r: (r["episode"], r["method"]))
     methods = sorted({r["method"] for r in ordered})
@@ -140,7 +175,8 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "episodes": len(ordered),
         "methods": {m: _method_stats([r for r in ordered if r["method"] == m]) for m in methods},
         "bins": {param: _binned(ordered, methods, param)
-                 for param in ("mass_ratio", "mean_friction")},
+                 for param in ("mass_ratio", "mean_friction", SLIDE_FORCE)},
+        "fall_bins": {SLIDE_FORCE: _binned(ordered, methods, SLIDE_FORCE, "fell")},
     }
 
 
@@ -155,6 +191,7 @@ def _percent(rate: Mapping[str, Any] | None) -> str:
 _PLOTS = {
     "mass_ratio": ("success_vs_mass_ratio.png", "mass ratio, heavier / lighter box [-]"),
     "mean_friction": ("success_vs_friction.png", "mean box–floor friction coefficient μ [-]"),
+    SLIDE_FORCE: ("success_vs_slide_force.png", "force to slide the lighter box, μ m g [N]"),
 }
 
 
@@ -165,18 +202,35 @@ def _markdown(report: Mapping[str, Any]) -> str:
         f"{report['episodes']} episode records. Rates with their 95 % Wilson interval [%].",
         "",
         "| method | episodes | success | fall | primary CBF violation | mass order right "
-        "| median time to goal |",
-        "|---|---|---|---|---|---|---|",
+        "| median time to goal | heavier box touched after probing |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for method, s in report["methods"].items():
         time = s["median_time_to_goal_s"]
         lines.append(
             f"| {method} | {s['episodes']} | {_percent(s['success'])} | {_percent(s['fall'])} "
             f"| {_percent(s['primary_cbf_violation'])} | {_percent(s['mass_order_accuracy'])} "
-            f"| {'n/a' if time is None else f'{time:.2f} s'} |")
+            f"| {'n/a' if time is None else f'{time:.2f} s'} "
+            f"| {_percent(s['heavier_touched_after_probing'])} |")
     lines += ["", "Statuses: " + "; ".join(
         f"{m}: " + ", ".join(f"{k} {v}" for k, v in s["statuses"].items())
         for m, s in report["methods"].items()), ""]
+    lines += [f"## Draws whose lighter box slides at ≤ {PUSHABLE_FORCE_N:g} N (μ m g)", "",
+              "| method | success | fall |", "|---|---|---|"]
+    for method, s in report["methods"].items():
+        lines.append(f"| {method} | {_percent(s['pushable']['success'])} "
+                     f"| {_percent(s['pushable']['fall'])} |")
+    lines.append("")
+    falls = report["fall_bins"][SLIDE_FORCE]
+    if falls["edges"]:
+        lines += ["## Falls by the force to slide the lighter box, μ m g [N]", "",
+                  "| bin | " + " | ".join(falls["methods"]) + " |",
+                  "|---|" + "---|" * len(falls["methods"])]
+        edges = falls["edges"]
+        for i in range(len(edges) - 1):
+            cells = [_percent(rates[i]) for rates in falls["methods"].values()]
+            lines.append(f"| {edges[i]:.3g}–{edges[i + 1]:.3g} | " + " | ".join(cells) + " |")
+        lines.append("")
     for param, (png, label) in _PLOTS.items():
         binned = report["bins"][param]
         lines += [f"## Success by {label}", ""]

@@ -65,6 +65,7 @@ class CassieBiped:
 
     name = "cassie"
     foot_radius = FOOT_RADIUS
+    foot_half_length = _FOOT_FRONT_OFFSET
 
     def __init__(self, model: mujoco.MjModel) -> None:
         index = CassieIndex(model)
