@@ -76,12 +76,15 @@ class Behaviour:
         n_boxes: Number of boxes.
         priority: The barrier order, highest priority first (the estimated masses'), asked
             at each safety-planner tick; None: the boxes' index order.
+        hard: The boxes that must not be pushed whatever their rank (beyond the push
+            capability), asked at each safety-planner tick; None: none.
     """
 
     def __init__(self, goal: NDArray[np.float64], frame: HeadingFrame,
                  navigator_config: NavigationConfig, probe: ProbePlanner | None,
                  probe_config: ProbeConfig, safety: SafetyPlanner | None, safety_every: int,
-                 n_boxes: int, priority: Callable[[], Sequence[int]] | None = None) -> None:
+                 n_boxes: int, priority: Callable[[], Sequence[int]] | None = None,
+                 hard: Callable[[], Sequence[int]] | None = None) -> None:
         self.goal = np.asarray(goal, float)
         self.frame = frame
         self._navigator_config = navigator_config
@@ -92,6 +95,7 @@ class Behaviour:
         self._safety_every = safety_every
         self._n_boxes = n_boxes
         self._priority = priority
+        self._hard = hard
         self._safety_active = False
         self._safety_ticks = 0
         self._safety_step: PlannerStep | None = None
@@ -189,8 +193,9 @@ class Behaviour:
             boxes = perceive()
             order = self._priority() if self._priority is not None else range(self._n_boxes)
             cap = forward_cap(safety.position) if forward_cap is not None else math.inf
+            hard = self._hard() if self._hard is not None else ()
             self._safety_step = safety.step(navigator.reference(t), pelvis,
-                                            boxes.positions, boxes.velocities, order, cap)
+                                            boxes.positions, boxes.velocities, order, cap, hard)
             require_finite("safety", "planner command [m/s]", self._safety_step.command)
         self._safety_ticks += 1
         assert self._safety_step is not None  # the planner's first tick came first

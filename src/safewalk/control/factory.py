@@ -7,6 +7,8 @@ know reaches the controller: the boxes' perceived pose, twist and size, and thei
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from safewalk.behaviour.command import Behaviour
@@ -91,9 +93,22 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
         perception = BoxPerception(observer, [o.size[:2] for o in obstacles],
                                    scenario.start_yaw)
     priority = (lambda: interaction.order) if interaction else None
+    hard = None
+    if interaction is not None and math.isfinite(cfg.safety.push_capability_n):
+        sensing, capability = interaction, cfg.safety.push_capability_n
+
+        def hard() -> list[int]:
+            """Boxes whose estimated slide force is beyond the push capability, or unknown."""
+            out = []
+            for i in range(len(obstacles)):
+                force = sensing.slide_force(i)
+                if force is None or force > capability:
+                    out.append(i)
+            return out
+
     behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
                           safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
-                          len(obstacles), priority=priority)
+                          len(obstacles), priority=priority, hard=hard)
     box_contact = None
     if safety is not None and cfg.footholds.enabled:
         guard = FootholdGuard(cfg.footholds, scenario.start_yaw, robot.foot_half_length,

@@ -123,7 +123,8 @@ class SafetyPlanner:
 
     def step(self, reference: NDArray[np.float64], pelvis: NDArray[np.float64],
              centres: NDArray[np.float64], obstacle_velocities: NDArray[np.float64],
-             order: Sequence[int], forward_cap: float = math.inf) -> PlannerStep:
+             order: Sequence[int], forward_cap: float = math.inf,
+             hard: Sequence[int] = ()) -> PlannerStep:
         """Advance one planner tick.
 
         ``forward_cap`` bounds the planned velocity's part along the heading by scaling the
@@ -137,7 +138,9 @@ class SafetyPlanner:
             obstacle_velocities: Perceived obstacle velocities (n, ≥2) [m/s].
             order: Obstacle indices, highest priority first (every obstacle once).
             forward_cap: Largest planned speed along the heading [m/s], ≥ 0 (the feet's clear
-                path ahead, ``safewalk.control.walking``); inf: none.
+                path ahead, ``safewalk.control.contact``); inf: none.
+            hard: Obstacles that join the primary level whatever their rank (boxes beyond the
+                robot's push capability: never to be pushed).
 
         Returns:
             The command for the robot and the tick's record.
@@ -159,7 +162,7 @@ class SafetyPlanner:
             a, b, h[i] = barrier_constraint(state, barrier, cfg.k1, cfg.k2,
                                             obstacle_velocities[i][:2])
             rows.append((a, b))
-        levels = self.filter.levels(self.fixed_order or order)
+        levels = _harden(self.filter.levels(self.fixed_order or order), hard)
         condition_levels = self.filter.with_progress(
             [[rows[i] for i in level] for level in levels], u_des)
         result = self.filter(state, u_des, condition_levels)
@@ -175,3 +178,14 @@ class SafetyPlanner:
         command = self.velocity + cfg.tracking_gain * (self.position - np.asarray(pelvis[:2]))
         return PlannerStep(command, self.position.copy(), self.velocity.copy(), u_des, result,
                            h, tuple(tuple(level) for level in levels))
+
+
+def _harden(levels: list[list[int]], hard: Sequence[int]) -> list[list[int]]:
+    """``levels`` with the ``hard`` obstacles moved into the first (primary) level."""
+    if not hard or not levels:
+        return levels
+    moved = [i for level in levels[1:] for i in level if i in hard]
+    if not moved:
+        return levels
+    rest = [[i for i in level if i not in moved] for level in levels[1:]]
+    return [levels[0] + moved] + [level for level in rest if level]
