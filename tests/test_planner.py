@@ -140,3 +140,19 @@ def test_forward_cap_scales_the_plan_and_keeps_the_primary_barrier():
     stopped = planner.step(np.array([3.2, 0.0]), planner.position, boxes, np.zeros_like(boxes),
                            (0, 1), forward_cap=0.0)
     assert np.allclose(stopped.velocity, 0.0)
+
+
+def test_a_hard_box_joins_the_primary_level_and_the_plan_stalls():
+    # Both boxes of the paper's gap hard: the plan stops in front of it, both barriers kept.
+    boxes = np.array([[1.0, -0.4], [1.0, 0.4]])
+    config = SafetyConfig()
+    planner = SafetyPlanner(config, [RADIUS] * 2, speed_max=0.5, position_gain=1.0)
+    planner.reset(np.zeros(2), np.zeros(2))
+    h_min = np.full(2, np.inf)
+    for _ in range(round(20.0 * config.rate_hz)):
+        step = planner.step(np.array([3.2, 0.0]), planner.position, boxes,
+                            np.zeros_like(boxes), (0, 1), hard=(1,))
+        h_min = np.minimum(h_min, step.h)
+        assert step.levels == ((0, 1),)
+    assert np.all(h_min > -1e-3)
+    assert planner.position[0] < 1.0

@@ -53,3 +53,31 @@ def test_summarize_is_a_pure_function_of_the_records():
     bins = report["bins"]["mass_ratio"]
     assert len(bins["edges"]) == 3  # 20 episodes: two equal-count bins
     assert [b["n"] for b in bins["methods"]["cbf"]] == [10, 10]
+
+
+def pushed_record(episode, *, light_kg, mu, reached, fell, touched_heavy=False):
+    r = record(episode, "cbf", reached=reached, fell=fell)
+    r["params"]["obstacles"] = {"heavy": {"mass_kg": 30.0, "friction": 0.5},
+                                "light": {"mass_kg": light_kg, "friction": mu}}
+    r["contacts"] = ([{"box": "heavy", "phase": "navigation"}] if touched_heavy else
+                     [{"box": "heavy", "phase": "probing"}])
+    return r
+
+
+def test_slide_force_bins_pushable_subset_and_heavier_contact():
+    from safewalk.experiments.sweep.report import PUSHABLE_FORCE_N, lighter_slide_force
+
+    records = [pushed_record(i, light_kg=2.0 + i, mu=0.5, reached=i < 10, fell=i >= 15,
+                             touched_heavy=i == 19) for i in range(20)]
+    assert lighter_slide_force(records[3]["params"]) == pytest.approx(0.5 * 5.0 * 9.81)
+    report = summarize(records)
+    cbf = report["methods"]["cbf"]
+    # μ m g ≤ 60 N ⇔ m ≤ 12.23 kg ⇔ episodes 0..10.
+    pushable = cbf["pushable"]
+    assert pushable["max_slide_force_n"] == PUSHABLE_FORCE_N
+    assert (pushable["success"]["count"], pushable["success"]["n"]) == (10, 11)
+    assert pushable["fall"]["count"] == 0
+    assert cbf["heavier_touched_after_probing"]["count"] == 1
+    falls = report["fall_bins"]["lighter_slide_force_n"]["methods"]["cbf"]
+    assert [b["count"] for b in falls] == [0, 5]
+    assert len(report["bins"]["lighter_slide_force_n"]["edges"]) == 3
