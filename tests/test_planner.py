@@ -129,7 +129,7 @@ def test_forward_cap_scales_the_plan_and_keeps_the_primary_barrier():
     planner = SafetyPlanner(config, [RADIUS] * 2, speed_max=0.5, position_gain=1.0)
     planner.reset(np.zeros(2), np.zeros(2))
     h_min = np.inf
-    for k in range(round(10.0 * config.rate_hz)):
+    for _ in range(round(10.0 * config.rate_hz)):
         step = planner.step(np.array([3.2, 0.0]), planner.position, boxes, np.zeros_like(boxes),
                             (0, 1), forward_cap=0.05)
         assert step.velocity[0] <= 0.05 + 1e-12
