@@ -120,7 +120,7 @@ _SAFETY_RANGES = {
     "velocity_gain": positive(1e3, "1/s"), "tracking_gain": positive(1e3, "1/s"),
     "max_lead": positive(10.0, "m"), "extent": Range(0.0, 2.0, "m"),
     "tracking_margin": Range(0.0, 1.0, "m"), "k_brake": positive(1e3, "1/s"),
-    "push_capability_n": Range(0.0, math.inf, "N"),
+    "push_capability_n": positive(1e12, "N"),
 }
 _FOOTHOLD_RANGES = {
     "clearance": Range(0.0, 0.5, "m"), "push_depth": Range(0.0, 0.5, "m"),
@@ -478,8 +478,9 @@ class SafetyConfig:
         push_capability_n: The largest slide force μ m̂ g (declared μ, estimated mass) of a
             box the robot tries to push [N]: a box beyond it, or one whose mass is unknown
             after probing, joins the primary (hard) level, so the plan stops in front of it
-            rather than walking the feet into it. inf: every box below the primary may be
-            pushed (the paper). Measured on 20 draws of the paper scenario (seed 0, ``cbf``):
+            rather than walking the feet into it. A value above every box's (1e9) lets every
+            box of known mass below the primary be pushed, as in the paper (an unknown one
+            is still held hard). Measured on 20 draws of the paper scenario (seed 0, ``cbf``):
             every draw reached was one whose lighter box slides at ≤ 35 N, and the falls at
             the lighter box were at 43–72 N, hence 40 N.
     """

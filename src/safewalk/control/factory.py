@@ -7,8 +7,6 @@ know reaches the controller: the boxes' perceived pose, twist and size, and thei
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from safewalk.behaviour.command import Behaviour
@@ -94,7 +92,7 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
                                    scenario.start_yaw)
     priority = (lambda: interaction.order) if interaction else None
     hard = None
-    if interaction is not None and math.isfinite(cfg.safety.push_capability_n):
+    if interaction is not None:
         sensing, capability = interaction, cfg.safety.push_capability_n
 
         def hard() -> list[int]:
