@@ -1,27 +1,22 @@
-"""Footholds clear of the boxes: the swing foot's landing point kept out of the box footprints.
+"""The boxes' footprints as the feet meet them: grown footprints, clipped landings, clear paths.
 
-A swing foot that meets a box it was not meant to touch (its corner, mid-swing, at full speed)
-is carried with it and lands far from where the stepping law put it; that, not the force of
-pushing, is what throws the robot over. The guard works on what the controller perceives
-(each box's centre, half sizes and yaw) and on the swing foot's lift-off point and landing
-target, world x, y, every control tick:
+Geometry for contact-aware stepping (``safewalk.control.contact``), on what the controller
+perceives (each box's centre, half sizes and yaw) and on foot points, world x, y:
 
 * Each box footprint is grown by the foot's extent along the box's axes (a foot of half length
   L and half width w, aligned with the heading, at relative yaw ψ reaches L|cos ψ| + w|sin ψ|
   along one box axis and L|sin ψ| + w|cos ψ| along the other) plus a clearance c. A foot
   point outside the grown rectangle keeps the foot at least c from the box (the rectangle
-  bounds the exact Minkowski sum; it is conservative only at the corners).
-* The straight path from lift-off to target (the swing's horizontal path is that segment,
-  ``safewalk.gait.swing``) is clipped where it enters a grown footprint: the landing point
-  moves back along the path to the entry point. Where the path starts inside one (the foot
-  lifted right beside the box), it may not go deeper: the landing point stays at lift-off
-  unless the path leads out.
-* A box the robot means to push (``pushable``) lets the landing point ``push_depth`` further
-  along the path past the entry: the foot meets that box's face at the end of its swing, as it
-  slows to land, and pushes it by about ``push_depth + c``; the next swing pushes again.
-
-``free_distance`` is the length of clear path ahead of a point along the heading, for the
-speed governor that slows the walk before a box reaches the foot (``safewalk.control``).
+  bounds the exact Minkowski sum; it is conservative only at the corners). Grown with a
+  ``side_overlap`` instead, a foot lane meets the footprint only if the foot would overlap the
+  box's face by that much.
+* ``land`` clips the straight path from lift-off to target (the swing's horizontal path,
+  ``safewalk.gait.swing``) where it enters a grown footprint: the landing point moves back along
+  the path to the entry point, or ``push_depth`` past it for a box the robot may push. Where
+  the path starts inside one it may not go deeper. (Measured harmful as a stepping rule:
+  ``FootholdConfig.clip_landing``.)
+* ``free_distance`` is the clear path ahead of a point along the heading (negative inside a
+  footprint when measured from behind): what caps the plan's speed before the feet meet a box.
 
 Scalar math on a few boxes every tick (numpy's call overhead would dominate); MuJoCo-free.
 """
