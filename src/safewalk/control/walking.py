@@ -15,7 +15,7 @@ values handed on are checked finite (``safewalk.faults``):
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
       → behaviour: probing / goal / safety planner → velocity command        [navigation]
       → interaction sensing (while probing)
-      → box box_contact (optional, after probing): the plan's speed cap ahead of the feet,
+      → box contact (optional, after probing): the plan's speed cap ahead of the feet,
         push pokes, the push in the H-LIP (BoxContact)
       → stepping law: step of the current swing (SteppingLaw.plan)            [gait]
       → swing reference (GaitScheduler) → whole-body controller → joint targets  [wbc]
@@ -232,7 +232,7 @@ class WalkingController:
         require_finite("gait", "step lengths [m]", (step.x, step.y))
         if box_contact is not None and box_contact.config.clip_landing:
             step = box_contact.clear_landing(step, pivot, robot.pivot_to_point[swing],
-                                         gait.swing_start)
+                                             gait.swing_start)
         reference = gait.swing_reference(frame, pivot, (step.x, step.y),
                                          robot.pivot_to_point[swing])
         self._set_targets(self.wbc.single_support(stance, reference))
