@@ -106,7 +106,12 @@ FALL_CONTACT_WINDOW_S = 2.0
 
 
 def _fall_contacts(summary: dict[str, Any], t: float) -> str:
-    """The robot–box contacts of the last ``FALL_CONTACT_WINDOW_S`` before a fall at ``t``."""
+    """The robot–box contacts of the last ``FALL_CONTACT_WINDOW_S`` before a fall at ``t``.
+
+    The last three, as "; before it: …", or that there was none; "" in a scene without boxes.
+    """
+    if not summary["contact_impulse_ns"]:
+        return ""  # no boxes
     recent = [e for e in summary["contacts"] if e["end_s"] >= t - FALL_CONTACT_WINDOW_S]
     if not recent:
         return f"; no robot-box contact in the {FALL_CONTACT_WINDOW_S:g} s before"
