@@ -436,3 +436,11 @@ class TestWindows:
             ContactWindow(np.array([0.0, 0.0]), np.zeros((2, 3)), np.zeros((2, 2)))
         with pytest.raises(ValueError, match="v must have shape"):
             ContactWindow(np.array([0.0, 1.0]), np.zeros((2, 3)), np.zeros((3, 2)))
+
+
+def test_impulse_balance_against_the_motion_is_unknown_not_zero():
+    # The force resists the sliding box's motion (it pulls against it): no mass explains it.
+    rng = np.random.default_rng(7)
+    _, f, v, _ = sliding_push(8.0, 0.5, rng, n=400)
+    est = impulse_momentum_estimate(-f, v, DT, 0.5)
+    assert not est.known and est.mass_kg is None

@@ -354,8 +354,8 @@ def impulse_momentum_estimate(
 
     Returns:
         The estimate (method ``"impulse"``, ``n_samples`` the samples in usable intervals);
-        unknown when no interval is usable, the sliding directions cancel or the denominator
-        vanishes.
+        unknown when no interval is usable, the sliding directions cancel, the denominator
+        vanishes or the impulse balance is not positive.
 
     Raises:
         ValueError: On NaN input, inconsistent shapes or invalid parameters.
@@ -395,9 +395,11 @@ def impulse_momentum_estimate(
     num = 0.5 * h * (y_u[k] + y_u[k + 1])
     den = (v_arr[k + 1] - v_arr[k]) @ u + mu * g * 0.5 * h * (h_u[k] + h_u[k + 1])
     num_total, den_total = float(num.sum()), float(den.sum())
-    if den_total <= _IMPULSE_DEN_MIN:
+    if den_total <= _IMPULSE_DEN_MIN or num_total <= 0.0:
+        # A non-positive impulse balance is no mass (it was clipped to 0 kg once, and a 23 kg
+        # box estimated at 0 kg was ranked below the lighter one and pushed).
         return MassEstimate.unknown("impulse", count)
-    m = max(0.0, num_total / den_total)
+    m = num_total / den_total
 
     blocks = np.array_split(np.arange(k.size), min(n_blocks, k.size))
     std: float | None = None
