@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from safewalk.experiments.sweep.records import EPISODES_FILE, read_records
+from safewalk.geometry import GRAVITY
 from safewalk.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 
 __all__ = ["summarize", "wilson_interval", "write_report"]
@@ -33,7 +34,6 @@ _Z95 = 1.959963984540054
 """Standard normal quantile of 0.975 (two-sided 95 %)."""
 _MAX_BINS = 6
 _EPISODES_PER_BIN = 10
-GRAVITY = 9.81
 PUSHABLE_FORCE_N = 60.0
 """Slide force μ m g of the lighter box up to which a draw counts as pushable [N]."""
 SLIDE_FORCE = "lighter_slide_force_n"
