@@ -11,9 +11,11 @@ from hypothesis import strategies as st
 
 from safewalk.safety.cbf import (
     DiskBarrier,
+    SegmentBarrier,
     barrier_constraint,
     footprint_radius,
     margin_for_extent,
+    segment_constraint,
 )
 
 coord = st.floats(-3.0, 3.0)
@@ -118,3 +120,39 @@ def test_margin_puts_zero_level_at_radius_plus_extent(r, d):
 def test_margin_rejects_negative_inputs(r, d, name):
     with pytest.raises(ValueError, match=name):
         margin_for_extent(r, d)
+
+
+def _wall_h_along(barrier, x, u, t):
+    """h at time t of φ(t) = φ + φ̇ t + ½ u t² (exact motion of the double integrator)."""
+    phi = x[:2] + x[2:] * t + 0.5 * np.asarray(u) * t * t
+    return barrier.value(phi)
+
+
+@pytest.mark.parametrize("position", [[1.0, 0.7], [-0.6, 0.4], [3.4, -0.5]])
+def test_segment_condition_is_the_exponential_cbf_of_the_wall(position):
+    """aᵀu − b = ḧ + (k₁ + k₂)ḣ + k₁k₂h, derivatives by finite differences of the exact motion.
+
+    Beside the wall, past its start and past its end (the disk round that end).
+    """
+    wall = SegmentBarrier((0.0, 0.0), (3.0, 0.0), 0.3)
+    x = np.array([*position, 0.2, -0.3])
+    u = np.array([0.4, -0.1])
+    k1, k2 = 1.0, 2.0
+    a, b, h = segment_constraint(x, wall, k1, k2)
+    dt = 1e-4
+    h0 = _wall_h_along(wall, x, u, 0.0)
+    hp, hm = _wall_h_along(wall, x, u, dt), _wall_h_along(wall, x, u, -dt)
+    h_dot = (hp - hm) / (2 * dt)
+    h_ddot = (hp - 2 * h0 + hm) / dt ** 2
+    assert h == pytest.approx(h0)
+    assert float(a @ u) - b == pytest.approx(h_ddot + (k1 + k2) * h_dot + k1 * k2 * h0,
+                                             rel=1e-5, abs=1e-6)
+
+
+def test_segment_barrier_value_is_the_squared_distance_less_the_radius():
+    wall = SegmentBarrier((0.0, 0.0), (2.0, 0.0), 0.5)
+    assert wall.value((1.0, 1.0)) == pytest.approx(1.0 - 0.25)
+    assert wall.value((3.0, 0.0)) == pytest.approx(1.0 - 0.25)
+    assert wall.value((1.0, 0.2)) < 0.0
+    with pytest.raises(ValueError, match="differ"):
+        SegmentBarrier((1.0, 1.0), (1.0, 1.0), 0.1)

@@ -113,3 +113,16 @@ def test_an_unknown_box_is_poked_again_up_to_max_pokes():
         target = planner.update(at, BOXES, HALF, step_completed=True)
     assert probed == [0, 0]  # poked twice, never known
     assert target.box == 1 and planner.poke_count(0) == 2
+
+
+def test_a_standoff_never_reached_abandons_the_box_unprobed():
+    cfg = ProbeConfig(approach_max_steps=5, return_to_start=False)
+    classified = []
+    planner = ProbePlanner(cfg, FRAME, classify=lambda box: classified.append(box) or True)
+    short = np.array([0.85 - cfg.standoff - 0.12, -0.4 + cfg.foot_offset])  # 12 cm short
+    boxes_seen = [planner.update(short, BOXES, HALF, step_completed=True).box for _ in range(6)]
+    assert boxes_seen[:4] == [0] * 4 and boxes_seen[-1] == 1  # gave up box 0 after 5 steps
+    assert planner.abandoned == [0] and planner.poke_count(0) == 0 and classified == []
+    for _ in range(6):
+        target = planner.update(short, BOXES, HALF, step_completed=True)
+    assert planner.abandoned == [0, 1] and target.phase == "done"

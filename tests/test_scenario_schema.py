@@ -12,6 +12,7 @@ from safewalk.scenario import (
     Push,
     Scenario,
     ScenarioError,
+    Wall,
     load_scenario,
 )
 from scenario_files import BASE, BOX, error_of, write
@@ -181,3 +182,61 @@ def test_fixed_safety_priority_loads():
 def test_stop_after_goal_must_be_positive():
     with pytest.raises(ScenarioError, match="stop_after_goal_s"):
         load_scenario("flat", ["stop_after_goal_s=0"])
+
+
+WALL = """
+[[walls]]
+name = "{name}"
+start = {start}
+end = {end}
+"""
+
+
+def test_walls_load_with_their_defaults(tmp_path):
+    text = BASE + WALL.format(name="left", start="[-0.5, 0.9]", end="[4.0, 0.9]")
+    wall = load_scenario(write(tmp_path, text)).walls[0]
+    assert wall == Wall("left", (-0.5, 0.9), (4.0, 0.9), 0.1, 1.0)
+    assert wall.length == pytest.approx(4.5) and wall.yaw == pytest.approx(0.0)
+    assert wall.position == pytest.approx((1.75, 0.9))
+
+
+@pytest.mark.parametrize(
+    ("extra", "key", "expect"),
+    [("thickness = 0.0", "thickness", "thickness"), ("thickness = 3.0", "thickness", "thickness"),
+     ("height = -1.0", "height", "height"), ("end = [-0.45, 0.9]", "end", "apart")],
+)
+def test_bad_wall_values_name_the_wall_and_key(tmp_path, extra, key, expect):
+    text = BASE + WALL.format(name="w", start="[-0.5, 0.9]", end="[4.0, 0.9]")
+    if extra.startswith("end"):
+        text = text.replace("end = [4.0, 0.9]", extra)
+    else:
+        text += extra + "\n"
+    err = error_of(write(tmp_path, text))
+    assert err.key == f"walls[w].{key}"
+    assert expect in err.message
+
+
+@pytest.mark.parametrize(("start", "end", "what"), [
+    ("[-1.0, 0.3]", "[4.0, 0.3]", "start"),   # 0.3 − 0.05 < 0.35 from the start
+    ("[2.0, -1.0]", "[2.0, 1.0]", "goal"),    # 0.2 − 0.05 < 0.35 from the goal at x = 2.2
+])
+def test_a_wall_may_not_pass_by_the_start_or_the_goal(tmp_path, start, end, what):
+    text = BASE + WALL.format(name="w", start=start, end=end)
+    if what == "goal":
+        text = text.replace("goal = [3.0, 0.0]", "goal = [2.2, 0.0]")
+    err = error_of(write(tmp_path, text))
+    assert err.key == "walls[w].start" and what in err.message
+
+
+def test_wall_names_are_unique_among_walls_and_boxes(tmp_path):
+    text = (BASE + BOX.format(name="a", position="[1.0, 0.5]")
+            + WALL.format(name="a", start="[-0.5, 0.9]", end="[4.0, 0.9]"))
+    err = error_of(write(tmp_path, text))
+    assert err.key == "walls[a].name" and "unique" in err.message
+
+
+def test_a_wall_may_not_overlap_a_box(tmp_path):
+    text = (BASE + BOX.format(name="a", position="[1.0, 0.8]")
+            + WALL.format(name="w", start="[-0.5, 0.9]", end="[4.0, 0.9]"))
+    err = error_of(write(tmp_path, text))
+    assert err.key == "walls[w].start" and "obstacles[a]" in err.message

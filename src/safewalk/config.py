@@ -108,6 +108,7 @@ _PROBE_RANGES = {
     "standoff": positive(1.0, "m"), "kick_depth": positive(0.5, "m"),
     "max_reach": positive(1.0, "m"), "kick_apex_height": positive(0.5, "m"),
     "position_tolerance": positive(1.0, "m"), "dwell_steps": Range(0, 1000, "steps"),
+    "approach_max_steps": Range(1, 100000, "steps"),
     "settle_steps": Range(0, 1000, "steps"), "foot_offset": Range(0.0, 0.5, "m"),
     "transit_backoff": Range(0.0, 2.0, "m"), "transit_lateral_tolerance": positive(1.0, "m"),
     "retreat": Range(0.0, 2.0, "m"), "max_pokes": Range(1, 100), "repoke_reach_gain":
@@ -129,6 +130,11 @@ _FOOTHOLD_RANGES = {
     "poke_interval_steps": Range(0, 100, "steps"), "min_overlap": Range(-0.5, 0.5, "m"),
     "slow_horizon": Range(0.0, 5.0, "m"),
     "slow_gain": Range(0.0, 100.0, "1/s"),
+}
+_ROUTE_RANGES = {
+    "stall_speed": Range(0.0, 1.0, "m/s"), "stall_time_s": Range(0.0, 60.0, "s"),
+    "replan_hz": positive(100.0, "Hz"), "clearance": Range(0.0, 2.0, "m"),
+    "sides": Range(3, 64), "hysteresis": Range(0.0, 10.0, "m"),
 }
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10)}
 
@@ -367,6 +373,43 @@ class FootholdConfig:
 
 
 @dataclass(frozen=True)
+class RouteConfig:
+    """Detours round the boxes not to push (``safewalk.behaviour.detour``, ``safety.route``).
+
+    Only for the methods with the safety planner, after probing. The detour takes over the
+    planner's reference when the boxes not to push (and the walls) shut the straight way and
+    the way round them touches no other box, checked at ``replan_hz``, or when the planner
+    stalls (its speed below ``stall_speed`` for ``stall_time_s``, the goal unreached). From then
+    on its reference is the farthest corner in sight of the shortest route to the goal round
+    every box, replanned at ``replan_hz``, or, when there is none, round the hard ones only
+    (the pushable ones pushed). With no route at all the plan holds where it is and the
+    episode ends ``blocked``.
+
+    Attributes:
+        enabled: Turn detours on.
+        stall_speed: Planner speed below which it counts as stopped [m/s].
+        stall_time_s: How long it must stay stopped to count as stalled [s].
+        replan_hz: Route check and replanning rate [Hz].
+        clearance: Gap the route keeps outside each box's keep-out disk (the planner's
+            barrier zero level) [m]; the CBF filter guards the keep-out itself.
+        sides: Sides of the polygon circumscribing each grown keep-out [-].
+        hysteresis: A new route replaces the one being followed only when it is shorter by
+            this much [m] (so a symmetric layout does not flip the detour's side).
+    """
+
+    enabled: bool = True
+    stall_speed: float = 0.03
+    stall_time_s: float = 2.0
+    replan_hz: float = 2.0
+    clearance: float = 0.15
+    sides: int = 12
+    hysteresis: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check_ranges("route", self, _ROUTE_RANGES)
+
+
+@dataclass(frozen=True)
 class ProbeConfig:
     """Probing of unknown boxes (``safewalk.behaviour.probe``).
 
@@ -401,6 +444,10 @@ class ProbeConfig:
             default is one poke.
         repoke_reach_gain: Each further poke's reach cap is max_reach (1 + gain · pokes so
             far) [-].
+        approach_max_steps: Steps an approach may take before its box is abandoned unprobed
+            (mass unknown: held hard, never pushed) [-]. Measured: the robot stepped in place
+            5-7 cm short of a standoff for 20-40 s in 3 of 20 draws of the paper scenario (its
+            sway kept resetting the dwell); a normal approach takes 10-20 steps.
     """
 
     enabled: bool = False
@@ -418,6 +465,7 @@ class ProbeConfig:
     return_to_start: bool = True
     max_pokes: int = 1
     repoke_reach_gain: float = 0.33
+    approach_max_steps: int = 30
 
     def __post_init__(self) -> None:
         _check_ranges("probe", self, _PROBE_RANGES)
@@ -586,6 +634,7 @@ class ControllerConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     dob: DobConfig = field(default_factory=DobConfig)
     footholds: FootholdConfig = field(default_factory=FootholdConfig)
+    route: RouteConfig = field(default_factory=RouteConfig)
 
     def __post_init__(self) -> None:
         ratio = self.rates.planner_hz / self.safety.rate_hz

@@ -10,6 +10,8 @@ tick, in the heading frame:
 * **safety**: once probing is over, the CBF safety planner (``safewalk.safety.planner``, at its
   own rate, its command held in between) filters the goal reference, its barriers ordered by
   the estimated masses; the navigator's speed and rate limits still apply to its command.
+  Should it stall in front of boxes it may not push, the detour (``safewalk.behaviour.detour``)
+  hands it a route's corners instead of the goal spline.
 
 MuJoCo-free: the boxes come from a ``perceive`` callable, the barrier order from the caller.
 """
@@ -23,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from safewalk.behaviour.detour import Detour
 from safewalk.behaviour.navigation import Navigator
 from safewalk.behaviour.probe import ProbePlanner, ProbeTarget
 from safewalk.config import NavigationConfig, ProbeConfig
@@ -31,6 +34,7 @@ from safewalk.gait.scheduler import KickRequest
 from safewalk.geometry import HeadingFrame
 from safewalk.percepts import BoxView
 from safewalk.safety.planner import PlannerStep, SafetyPlanner
+from safewalk.safety.route import Keepouts
 
 Perceive = Callable[[], BoxView]
 """Perceives the boxes now (each call is one observation, noise included)."""
@@ -78,13 +82,15 @@ class Behaviour:
             at each safety-planner tick; None: the boxes' index order.
         hard: The boxes that must not be pushed whatever their rank (beyond the push
             capability), asked at each safety-planner tick; None: none.
+        detour: Takes over the safety planner's reference when it stalls, or None.
     """
 
     def __init__(self, goal: NDArray[np.float64], frame: HeadingFrame,
                  navigator_config: NavigationConfig, probe: ProbePlanner | None,
                  probe_config: ProbeConfig, safety: SafetyPlanner | None, safety_every: int,
                  n_boxes: int, priority: Callable[[], Sequence[int]] | None = None,
-                 hard: Callable[[], Sequence[int]] | None = None) -> None:
+                 hard: Callable[[], Sequence[int]] | None = None,
+                 detour: Detour | None = None) -> None:
         self.goal = np.asarray(goal, float)
         self.frame = frame
         self._navigator_config = navigator_config
@@ -96,6 +102,7 @@ class Behaviour:
         self._n_boxes = n_boxes
         self._priority = priority
         self._hard = hard
+        self.detour = detour
         self._safety_active = False
         self._safety_ticks = 0
         self._safety_step: PlannerStep | None = None
@@ -180,8 +187,9 @@ class Behaviour:
         """Heading-frame velocity command from the CBF safety planner (at its own rate).
 
         The planner starts at the pelvis with the last command as its velocity; between its
-        ticks its last command is held. The command passes through the navigator's speed and
-        rate limits like any other.
+        ticks its last command is held. Its reference is the goal spline, or, once it stalled,
+        the detour's (``safewalk.behaviour.detour``). The command passes through the
+        navigator's speed and rate limits like any other.
         """
         safety, navigator = self.safety, self.navigator
         assert safety is not None and navigator is not None  # _toward_goal checked the planner
@@ -194,8 +202,18 @@ class Behaviour:
             order = self._priority() if self._priority is not None else range(self._n_boxes)
             cap = forward_cap(safety.position) if forward_cap is not None else math.inf
             hard = self._hard() if self._hard is not None else ()
-            self._safety_step = safety.step(navigator.reference(t), pelvis,
-                                            boxes.positions, boxes.velocities, order, cap, hard)
+            reference = navigator.reference(t)
+            if self.detour is not None:
+                # The primary level is what the filter never relaxes: the boxes not to push.
+                last = self._safety_step
+                primary = last.levels[0] if last is not None else tuple(hard)
+                keepouts = Keepouts.disks(boxes.positions, safety.keepout_radii)
+                detour = self.detour.reference(t, safety.position, safety.velocity, keepouts,
+                                               primary)
+                if detour is not None:
+                    reference = detour
+            self._safety_step = safety.step(reference, pelvis, boxes.positions,
+                                            boxes.velocities, order, cap, hard)
             require_finite("safety", "planner command [m/s]", self._safety_step.command)
         self._safety_ticks += 1
         assert self._safety_step is not None  # the planner's first tick came first

@@ -11,7 +11,9 @@ foot lined up on the face centre) → ``kick`` (the next swing of the kicking le
 through the face, ``kick_depth`` past it, at the swing's low height) → ``settle`` (step back by
 ``retreat`` for ``settle_steps`` steps while the box slides to rest) → ``done``, or, when the
 box did not slide (its mass is still unknown), back to ``approach`` for a stronger poke, up to
-``max_pokes``. After the last box, ``return`` walks back to where probing started (with
+``max_pokes``. A box whose standoff is not reached within ``approach_max_steps`` is
+abandoned unprobed (its mass stays unknown, and the safety planner holds it hard). After the
+last box, ``return`` walks back to where probing started (with
 ``return_to_start``), so that what follows, the safety planner, starts outside every box's
 margin rather than beside the box just kicked. The controller reports the end of the kicking
 swing with :meth:`ProbePlanner.kick_finished`.
@@ -72,11 +74,13 @@ class ProbePlanner:
         self.config = config
         self.classify = classify
         self.pokes: dict[int, int] = {}
+        self.abandoned: list[int] = []  # boxes whose standoff was never reached
         self._frame = frame
         self._order: list[int] | None = None
         self._current = 0
         self.phase = "approach"
-        self._steps_in_phase = 0
+        self._steps_in_phase = 0  # steps at the standoff (approach) or in the phase
+        self._phase_steps = 0  # steps since the phase began
         self._plan: tuple[np.ndarray, int, np.ndarray] | None = None
         self._start: np.ndarray | None = None
         self._returned = False
@@ -140,12 +144,20 @@ class ProbePlanner:
         standoff, leg, target = self._plan
         if step_completed:
             self._steps_in_phase += 1
+            self._phase_steps += 1
         if self.phase == "approach":
             near = np.linalg.norm(standoff - pelvis) < self.config.position_tolerance
             if not near:
                 self._steps_in_phase = 0
             elif self._steps_in_phase >= self.config.dwell_steps:
                 self._enter("kick")
+            if self.phase == "approach" and self._phase_steps >= self.config.approach_max_steps:
+                # Never settled at the standoff: leave the box unprobed (its mass unknown, so
+                # the safety planner holds it hard) rather than kick from the wrong place.
+                self.abandoned.append(box)
+                self._current += 1
+                self._enter("approach")
+                return self.update(pelvis, box_positions, box_half_depths, False)
         elif self.phase == "settle" and self._steps_in_phase >= self.config.settle_steps:
             self.pokes[box] = self.pokes.get(box, 0) + 1
             known = self.classify(box) if self.classify is not None else True
@@ -175,3 +187,4 @@ class ProbePlanner:
     def _enter(self, phase: str) -> None:
         self.phase = phase
         self._steps_in_phase = 0
+        self._phase_steps = 0

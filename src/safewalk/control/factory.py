@@ -2,7 +2,8 @@
 
 A method (``safewalk.methods``) says which layers to compose; the scenario gives their
 parameters (``[controller]``), the start, the goal and the boxes. Only what a real robot could
-know reaches the controller: the boxes' perceived pose, twist and size, and their declared μ.
+know reaches the controller: the boxes' perceived pose, twist and size, their declared μ, and
+the walls (static and declared known).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from safewalk.behaviour.command import Behaviour
+from safewalk.behaviour.detour import Detour
 from safewalk.behaviour.probe import ProbePlanner
 from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition
@@ -22,8 +24,9 @@ from safewalk.gait.stepping import SteppingLaw
 from safewalk.geometry import HeadingFrame
 from safewalk.methods import MethodSpec
 from safewalk.robots.servos import PdServos
-from safewalk.safety.cbf import footprint_radius
-from safewalk.safety.planner import SafetyPlanner
+from safewalk.safety.cbf import SegmentBarrier, footprint_radius
+from safewalk.safety.planner import SafetyPlanner, wall_radius
+from safewalk.safety.route import Keepouts
 from safewalk.scenario import Scenario
 from safewalk.wbc.whole_body import WholeBodyController
 from safewalk.world.perception import BoxObserver, BoxPerception
@@ -58,7 +61,8 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     if probing is None:
         probing = cfg.probe.enabled or method.probes
     probing = probing and bool(obstacles)
-    use_safety = method.safety and bool(obstacles)
+    walls = scenario.walls
+    use_safety = method.safety and bool(obstacles or walls)
 
     stepping = SteppingLaw(cfg.hlip, cfg.dob if method.dob else None)
     gait = GaitScheduler(stepping.model, cfg.hlip.step_width, cfg.hlip.z0, cfg.swing,
@@ -83,7 +87,10 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
                                velocity_box=(nav.backward_speed_max, nav.speed_max,
                                              nav.lateral_speed_max),
                                heading=scenario.start_yaw,
-                               fixed_order=[names.index(name) for name in cfg.safety.priority])
+                               fixed_order=[names.index(name) for name in cfg.safety.priority],
+                               walls=[SegmentBarrier(w.start, w.end,
+                                                     wall_radius(w.thickness, cfg.safety))
+                                      for w in walls])
     perception = None
     if probe is not None or safety is not None:
         observer = BoxObserver(scene.model, scene.box_bodies, scenario.perception,
@@ -97,16 +104,19 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
 
         def hard() -> list[int]:
             """Boxes whose estimated slide force is beyond the push capability, or unknown."""
-            out = []
-            for i in range(len(obstacles)):
-                force = sensing.slide_force(i)
-                if force is None or force > capability:
-                    out.append(i)
-            return out
+            return [i for i in range(len(obstacles))
+                    if not sensing.push_decision(i, capability).push]
 
+    detour = None
+    if safety is not None and cfg.route.enabled:
+        wall_keepouts = Keepouts(np.array([w.start for w in walls]).reshape(-1, 2),
+                                 np.array([w.end for w in walls]).reshape(-1, 2),
+                                 np.array([b.radius for b in safety.walls]))
+        detour = Detour(cfg.route, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
+                        wall_keepouts)
     behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
                           safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
-                          len(obstacles), priority=priority, hard=hard)
+                          len(obstacles), priority=priority, hard=hard, detour=detour)
     box_contact = None
     if safety is not None and cfg.footholds.enabled:
         guard = FootholdGuard(cfg.footholds, scenario.start_yaw, robot.foot_half_length,

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
+from safewalk.behaviour.detour import DetourReport
 from safewalk.biped import Biped
 from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition, GaitSnapshot, TickRecord
@@ -130,6 +131,11 @@ class WalkingController:
     def report(self) -> InteractionReport | None:
         """What the interaction stage learnt (None without probing); call after the episode."""
         return self.interaction.report() if self.interaction is not None else None
+
+    def detour_report(self) -> DetourReport | None:
+        """What the detour stage did (None without one); call after the episode."""
+        detour = self.behaviour.detour
+        return detour.report() if detour is not None else None
 
     def _perceive(self) -> BoxView:
         """The perceived boxes now, checked finite (a NaN pose would poison every stage)."""

@@ -32,6 +32,56 @@ ACCELERATION_CUTOFF_HZ = 40.0
 """Low-pass cut-off of the joint accelerations of the inverse-dynamics force estimate [Hz]."""
 
 
+class PushDecision(NamedTuple):
+    """Whether a box may be pushed, from its estimated slide force and the push capability.
+
+    Attributes:
+        slide_force_n: μ m̂ g, declared μ and estimated mass [N]; None while the mass is
+            unknown.
+        slide_force_std_n: μ σ_m g, the standard uncertainty of that force [N]; None if the
+            estimate has none.
+        capability_n: The largest slide force the robot pushes [N].
+        push: Whether the box is pushed; a box beyond the capability, or of unknown mass, is
+            held by a hard barrier instead.
+    """
+
+    slide_force_n: float | None
+    slide_force_std_n: float | None
+    capability_n: float
+    push: bool
+
+
+def slide_force(friction: float, estimates: BoxEstimates | None
+                ) -> tuple[float | None, float | None]:
+    """The force that slides a box, F = μ m̂ g, and its uncertainty μ σ_m g [N].
+
+    Args:
+        friction: The box's declared Coulomb coefficient μ [-].
+        estimates: Its mass estimates, or None if it was not probed.
+
+    Returns:
+        (F, σ_F); F None while the mass is unknown, σ_F None when the estimate has none.
+    """
+    best = estimates.best if estimates is not None else None
+    if best is None or best.mass_kg is None:
+        return None, None
+    std = friction * best.std_kg * GRAVITY if best.std_kg is not None else None
+    return friction * best.mass_kg * GRAVITY, std
+
+
+def push_decision(friction: float, estimates: BoxEstimates | None,
+                  capability_n: float) -> PushDecision:
+    """Decide whether a box is pushed: F = μ m̂ g ≤ capability, with a known mass.
+
+    Args:
+        friction: The box's declared Coulomb coefficient μ [-].
+        estimates: Its mass estimates, or None if it was not probed.
+        capability_n: The push capability [N].
+    """
+    force, std = slide_force(friction, estimates)
+    return PushDecision(force, std, capability_n, force is not None and force <= capability_n)
+
+
 class InteractionSnapshot(NamedTuple):
     """The force estimates of the latest update, for metrics and logs.
 
@@ -89,14 +139,13 @@ class InteractionSensing:
         return self.estimator.order
 
     def slide_force(self, box: int) -> float | None:
-        """μ m̂ g of a probed box [N]: the force that slides it, from its estimated mass.
+        """μ m̂ g of a probed box [N] (`slide_force`); None while its mass is unknown."""
+        return slide_force(self.estimator.frictions[box], self.estimator.estimates.get(box))[0]
 
-        None while its mass is unknown (not probed yet, or it did not slide).
-        """
-        estimates = self.estimator.estimates.get(box)
-        if estimates is None or estimates.best.mass_kg is None:
-            return None
-        return self.estimator.frictions[box] * estimates.best.mass_kg * GRAVITY
+    def push_decision(self, box: int, capability_n: float) -> PushDecision:
+        """Whether ``box`` may be pushed now (`push_decision`, from the current estimate)."""
+        return push_decision(self.estimator.frictions[box], self.estimator.estimates.get(box),
+                             capability_n)
 
     def update(self, stance: int, boxes: BoxView, measured_box: int | None,
                pd_torque: NDArray[np.float64], swing_error: float) -> None:

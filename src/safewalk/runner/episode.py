@@ -10,7 +10,9 @@ earlier with a status: ``fell`` (pelvis below ``FALL_HEIGHT`` or a robot geom ot
 touching the floor), ``diverged`` (the simulation blew up: a non-finite or exploding state, or
 MuJoCo flagged a bad state and reset it; or a controller layer produced a non-finite value, a
 `ControlFault`). ``reached`` means the pelvis came within the goal tolerance and the robot was
-still up at the end; otherwise ``timeout``.
+still up at the end; ``blocked`` that it never was, the safety planner stalled in front of the
+boxes and the detour stage found no route to the goal (``safewalk.behaviour.detour``): it
+stood at a safe standoff to the end; otherwise ``timeout``.
 
 Faults never escape as exceptions: the summary names them (``status_detail`` always says why
 the run ended; ``fault`` gives the layer, time and message of a divergence) and each is logged
@@ -38,7 +40,7 @@ from safewalk.kernel_types import B1, I1_32_ANY, I8
 from safewalk.methods import method_spec
 from safewalk.runner.metrics import LOG_RATE_HZ, EpisodeAccount
 from safewalk.runner.summary import build_summary, status_detail, warnings
-from safewalk.safety.cbf import footprint_radius, margin_for_extent
+from safewalk.safety.cbf import SegmentBarrier, footprint_radius, margin_for_extent
 from safewalk.scenario import Scenario
 from safewalk.world.scene import BoxSpec, Scene, build_scene
 from safewalk.world.truth import FLOOR_GEOM
@@ -107,7 +109,8 @@ class Episode:
         self.seed = seed
         cfg = scenario.controller
         boxes = [BoxSpec.from_obstacle(o) for o in scenario.obstacles]
-        self.scene: Scene = build_scene(boxes, timestep=1.0 / cfg.rates.pd_hz)
+        self.scene: Scene = build_scene(boxes, timestep=1.0 / cfg.rates.pd_hz,
+                                        walls=scenario.walls)
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = self.scene.home_qpos(scenario.start, scenario.start_yaw)
@@ -122,7 +125,10 @@ class Episode:
         log_every = max(1, round(1.0 / (LOG_RATE_HZ * self.model.opt.timestep)))
         self.account = EpisodeAccount(
             self.scene, self.data, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
-            self._barrier_threshold, radii, [o.size[2] for o in scenario.obstacles], log_every)
+            self._barrier_threshold, radii, [o.size[2] for o in scenario.obstacles], log_every,
+            walls={w.name: SegmentBarrier(w.start, w.end, 0.5 * w.thickness + cfg.safety.extent)
+                   for w in scenario.walls},
+            wall_half_thickness=[0.5 * w.thickness for w in scenario.walls])
         layout = self.scene.layout
         # Geoms whose contact with the floor is a fall: the robot's, but for its feet.
         self._non_foot = np.zeros(self.model.ngeom, dtype=bool)
@@ -257,15 +263,24 @@ class Episode:
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - wall_start
+        detour = ctrl.detour_report()
         if status == "timeout" and account.metrics.reached_time is not None:
             status = "reached"
+        elif status == "timeout" and detour is not None and detour.blocked:
+            status = "blocked"
         report = ctrl.report()
         summary = build_summary(scenario, self.method, self.seed, status, wall, self.scene, d,
                                 account, ctrl.record, ctrl.composition, report,
-                                self._barrier_threshold, self._box_radii)
+                                self._barrier_threshold, self._box_radii, detour)
         summary["status_detail"] = status_detail(status, reason, fault, float(d.time), summary)
         summary["fault"] = fault
-        summary["warnings"] = warnings(account, report, self.scene.box_names)
+        probe = ctrl.behaviour.probe
+        abandoned = [self.scene.box_names[i] for i in (probe.abandoned if probe else ())]
+        summary["probe_abandoned"] = abandoned
+        summary["warnings"] = warnings(account, report, self.scene.box_names) + [
+            f"probing: box {name!r} abandoned unprobed (its standoff not reached in "
+            f"{scenario.controller.probe.approach_max_steps} steps); its mass is unknown"
+            for name in abandoned]
         if status in ("fell", "diverged"):
             _LOG.warning("%s", summary["status_detail"])
         for warning in summary["warnings"]:

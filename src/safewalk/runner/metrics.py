@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from safewalk.control.record import TickRecord
 from safewalk.geometry import quat_yaw, wrap_angle
 from safewalk.kernel_types import F1, F2, I1, I8
+from safewalk.safety.cbf import SegmentBarrier
 from safewalk.safety.planner import PlannerStep
 from safewalk.world.contacts import ContactLedger
 from safewalk.world.scene import Scene
@@ -27,6 +28,7 @@ from safewalk.world.truth import (
     box_geoms,
     capsule_geoms,
     disk_clearances_nb,
+    wall_clearances,
 )
 
 LOG_RATE_HZ = 100.0
@@ -118,6 +120,8 @@ class EpisodeMetrics:
     planner's state), ``min_clearance`` and ``min_clearance_probing`` (the robot's true gap to
     each box's circumscribed cylinder). The first two are kept per box in ``true_min_h``
     (rows `_NAVIGATION`, `_PROBING`), which `step_metrics_nb` updates every control tick.
+    The walls' barriers and clearances are in the same dicts under their names (their minima
+    of the true barrier in ``wall_min_h``, same rows).
     """
 
     nu: int
@@ -138,22 +142,29 @@ class EpisodeMetrics:
     max_slack: float = 0.0
     max_dob_correction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     max_dob_estimate: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+    wall_names: tuple[str, ...] = ()
+    wall_min_h: NDArray[np.float64] = field(init=False)
 
     def __post_init__(self) -> None:
         self.max_torque = np.zeros(self.nu)
         self.true_min_h = np.full((2, len(self.box_names)), math.inf)
+        self.wall_min_h = np.full((2, len(self.wall_names)), math.inf)
         for key in ("min_h_planner", "min_clearance", "min_clearance_probing"):
-            setattr(self, key, dict.fromkeys(self.box_names, math.inf))
+            setattr(self, key, dict.fromkeys(self.box_names + self.wall_names, math.inf))
+
+    def _by_name(self, row: int) -> dict[str, float]:
+        return (dict(zip(self.box_names, self.true_min_h[row].tolist(), strict=True))
+                | dict(zip(self.wall_names, self.wall_min_h[row].tolist(), strict=True)))
 
     @property
     def min_h(self) -> dict[str, float]:
-        """Smallest barrier at the true pelvis after probing, per box [m²]."""
-        return dict(zip(self.box_names, self.true_min_h[_NAVIGATION].tolist(), strict=True))
+        """Smallest barrier at the true pelvis after probing, per box and wall [m²]."""
+        return self._by_name(_NAVIGATION)
 
     @property
     def min_h_probing(self) -> dict[str, float]:
-        """Smallest barrier at the true pelvis during probing, per box [m²]."""
-        return dict(zip(self.box_names, self.true_min_h[_PROBING].tolist(), strict=True))
+        """Smallest barrier at the true pelvis during probing, per box and wall [m²]."""
+        return self._by_name(_PROBING)
 
 
 class EpisodeAccount:
@@ -173,11 +184,16 @@ class EpisodeAccount:
         box_radii: Circumscribed footprint radius of each box [m].
         box_heights: Height of each box [m].
         log_every: Simulation steps per log row.
+        walls: Each wall's barrier on the true pelvis (ρ its half thickness plus the robot's
+            reach at box height, no tracking term), by name.
+        wall_half_thickness: Half thickness of each wall [m] (its clearance).
     """
 
     def __init__(self, scene: Scene, data: mujoco.MjData, goal: NDArray[np.float64],
                  goal_tolerance: float, barrier_thresholds: list[float],
-                 box_radii: list[float], box_heights: list[float], log_every: int) -> None:
+                 box_radii: list[float], box_heights: list[float], log_every: int,
+                 walls: dict[str, SegmentBarrier] | None = None,
+                 wall_half_thickness: list[float] | None = None) -> None:
         self.scene = scene
         self.data = data
         self.goal = goal
@@ -187,7 +203,11 @@ class EpisodeAccount:
         self.box_heights = box_heights
         self.log_every = log_every
         model, layout = scene.model, scene.layout
-        self.metrics = EpisodeMetrics(model.nu, scene.box_names)
+        walls = walls or {}
+        self.metrics = EpisodeMetrics(model.nu, scene.box_names, wall_names=tuple(walls))
+        self._walls = tuple(walls.values())
+        self._wall_lines = tuple(SegmentBarrier(w.start, w.end, half) for w, half in
+                                 zip(self._walls, wall_half_thickness or (), strict=True))
         # (box, true force, f_cm, f_imp, paper blend, inverse dynamics): forces on the box [N].
         self.force_samples: list[tuple] = []
         self.log: dict[str, list] = {key: [] for key in LOG_KEYS}
@@ -239,6 +259,11 @@ class EpisodeAccount:
         goal_sq = step_metrics_nb(tau, metrics.max_torque, self._qpos, self._xpos,
                                   self._box_bodies, self._thresholds, self._h,
                                   metrics.true_min_h, self._min_h_row, self._goal)
+        if self._walls:
+            pelvis = (float(self._qpos[0]), float(self._qpos[1]))
+            row = metrics.wall_min_h[self._min_h_row]
+            for j, wall in enumerate(self._walls):
+                row[j] = min(row[j], wall.value(pelvis))
         # The scalar d² only rules out the steps far from the goal; the test itself is the
         # norm's (a BLAS dot product, rounded differently), so the time matches it exactly.
         if (metrics.reached_time is None and goal_sq <= self._near_goal_sq
@@ -268,7 +293,8 @@ class EpisodeAccount:
         plan = record.command.safety
         if plan is not None and plan is not self._plan:
             self._plan = plan
-            for name, h in zip(scene.box_names, plan.h.tolist(), strict=True):
+            for name, h in zip(scene.box_names + metrics.wall_names,
+                               plan.h.tolist() + plan.wall_h.tolist(), strict=True):
                 metrics.min_h_planner[name] = min(metrics.min_h_planner[name], h)
             status = plan.result.status
             metrics.filter_status[status] = metrics.filter_status.get(status, 0) + 1
@@ -314,6 +340,11 @@ class EpisodeAccount:
         worst = metrics.min_clearance_probing if probing else metrics.min_clearance
         for name, c in zip(scene.box_names, clearance.tolist(), strict=True):
             worst[name] = min(worst[name], c)
+        if self._wall_lines:
+            gaps = wall_clearances(d.geom_xpos, d.geom_xmat, scene.model.geom_size,
+                                   self._capsules, self._wall_lines)
+            for name, c in zip(metrics.wall_names, gaps.tolist(), strict=True):
+                worst[name] = min(worst[name], c)
         log["h"].append(self._h.copy())
         n_box = len(scene.box_bodies)
         plan = record.command.safety

@@ -15,8 +15,9 @@ import mujoco
 import numpy as np
 
 import safewalk
+from safewalk.behaviour.detour import DetourReport
 from safewalk.control.record import Composition, TickRecord
-from safewalk.estimation.interaction import InteractionReport
+from safewalk.estimation.interaction import InteractionReport, push_decision
 from safewalk.runner.metrics import EpisodeAccount
 from safewalk.scenario import Scenario
 from safewalk.world.scene import Scene
@@ -28,7 +29,8 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
                   scene: Scene, data: mujoco.MjData, account: EpisodeAccount,
                   record: TickRecord | None, composition: Composition,
                   report: InteractionReport | None, barrier_thresholds: list[float],
-                  box_radii: list[float]) -> dict[str, Any]:
+                  box_radii: list[float], detour: DetourReport | None = None
+                  ) -> dict[str, Any]:
     """The summary dict of an episode that ended with ``status`` after ``wall`` seconds."""
     metrics = account.metrics
     goal_error = float(np.linalg.norm(data.qpos[0:2] - np.asarray(scenario.goal)))
@@ -69,8 +71,10 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "dob": _dob_summary(composition, account),
         "mass_estimates_kg": _mass_estimates(scene, report),
         "mass_estimates_by_method": _mass_estimates_by_method(scene, report),
+        "push_decisions": _push_decisions(scenario, report),
         "force_estimate": force_quality(account.force_samples),
         "probe_done_time_s": record.probe_done_s if record is not None else None,
+        "route": _route_summary(scene, detour),
         "true_masses_kg": {o.name: o.mass_kg for o in scenario.obstacles},
         "obstacle_displacement_m": displacement,
         "contacts": [event.as_dict() for event in account.contacts.events],
@@ -87,6 +91,42 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
     }
 
 
+def _push_decisions(scenario: Scenario, report: InteractionReport | None
+                    ) -> dict[str, dict[str, Any]]:
+    """Each probed scene's push decision per box (`push_decision`); {} without probing."""
+    if report is None:
+        return {}
+    capability = scenario.controller.safety.push_capability_n
+    return {o.name: push_decision(o.friction, report.estimates.get(i), capability)._asdict()
+            for i, o in enumerate(scenario.obstacles)}
+
+
+def _hard_boxes(summary: dict[str, Any]) -> str:
+    """The boxes decided not to push, with their slide force against the capability."""
+    parts = []
+    for name, d in summary["push_decisions"].items():
+        if d["push"]:
+            continue
+        if d["slide_force_n"] is None:
+            parts.append(f"'{name}': mass unknown")
+            continue
+        std = f" ± {d['slide_force_std_n']:.0f}" if d["slide_force_std_n"] is not None else ""
+        parts.append(f"'{name}': slides at {d['slide_force_n']:.0f}{std} N > "
+                     f"{d['capability_n']:g} N capability")
+    return "; ".join(parts) if parts else "none beyond the push capability"
+
+
+def _route_summary(scene: Scene, detour: DetourReport | None) -> dict[str, Any] | None:
+    """The detour stage's record, boxes by name; None without the stage."""
+    if detour is None:
+        return None
+    return {"engaged_s": detour.engaged_s, "trigger": detour.trigger,
+            "blocked": detour.blocked,
+            "blocked_since_s": detour.blocked_since_s,
+            "routed_round": [scene.box_names[i] for i in detour.routed_round],
+            "replans": detour.replans, "waypoints": [list(w) for w in detour.waypoints]}
+
+
 def status_detail(status: str, reason: str, fault: dict[str, Any] | None, t: float,
                   summary: dict[str, Any]) -> str:
     """One line saying why the run ended at time ``t`` [s]."""
@@ -94,6 +134,11 @@ def status_detail(status: str, reason: str, fault: dict[str, Any] | None, t: flo
         return f"diverged at {fault['time_s']:.3f} s in {fault['layer']}: {fault['message']}"
     if status == "fell":
         return f"fell at {t:.3f} s: {reason}{_fall_contacts(summary, t)}"
+    if status == "blocked":
+        route = summary["route"]
+        return (f"blocked: from {route['blocked_since_s']:.2f} s no route to the goal clears "
+                f"the boxes not to push ({_hard_boxes(summary)}); stood "
+                f"{summary['goal_error_m']:.3f} m from the goal to {t:.2f} s")
     if status == "reached":
         return (f"reached the goal at {summary['time_to_goal_s']:.2f} s; final error "
                 f"{summary['goal_error_m']:.3f} m at {t:.2f} s")

@@ -137,6 +137,89 @@ def barrier_constraint(
     return a, b, h
 
 
+@dataclass(frozen=True)
+class SegmentBarrier:
+    """A static wall: the band within ``radius`` of a segment in the horizontal plane.
+
+    h(φ) = d(φ)² − ρ² [m²] with d the distance from φ to the segment [a, b] and ρ the wall's
+    half thickness plus the robot's reach (`margin_for_extent` for a wall: ρ = t/2 + d + e).
+
+    Attributes:
+        start: Segment start a = (x, y) [m].
+        end: Segment end b = (x, y) [m]; distinct from the start.
+        radius: ρ > 0 [m].
+    """
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        for name in ("start", "end"):
+            point = np.asarray(getattr(self, name), dtype=np.float64)
+            if point.shape != (2,) or not np.all(np.isfinite(point)):
+                raise ValueError(f"{name} must be 2 finite numbers [m], got "
+                                 f"{getattr(self, name)!r}")
+            object.__setattr__(self, name, (float(point[0]), float(point[1])))
+        if math.dist(self.start, self.end) <= 0.0:
+            raise ValueError("start and end must differ")
+        if not (math.isfinite(self.radius) and self.radius > 0.0):
+            raise ValueError(f"radius must be finite and > 0 [m], got {self.radius!r}")
+
+    def nearest(self, position: Vec2) -> tuple[float, float, bool]:
+        """Closest point q of the segment to φ, and whether it is inside (not an end) [m]."""
+        ax, ay = self.start
+        dx, dy = self.end[0] - ax, self.end[1] - ay
+        s = ((float(position[0]) - ax) * dx + (float(position[1]) - ay) * dy) / (
+            dx * dx + dy * dy)
+        inside = 0.0 < s < 1.0
+        s = min(max(s, 0.0), 1.0)
+        return ax + s * dx, ay + s * dy, inside
+
+    def value(self, position: Vec2) -> float:
+        """Barrier value h = d² − ρ² [m²] at a planar position φ [m]."""
+        qx, qy, _ = self.nearest(position)
+        px, py = float(position[0]) - qx, float(position[1]) - qy
+        return px * px + py * py - self.radius * self.radius
+
+
+def segment_constraint(x: NDArray[np.float64], barrier: SegmentBarrier, k1: float,
+                       k2: float) -> tuple[NDArray[np.float64], float, float]:
+    """Affine exponential-CBF condition of a wall barrier, aᵀu ≥ b.
+
+    With q the segment's closest point to φ and p = φ − q: h = ‖p‖² − ρ² and ḣ = 2pᵀφ̇ (d² is
+    C¹: along the segment p ⟂ the segment, past an end p points from that end). The second
+    derivative is ḧ = 2(nᵀφ̇)² + 2pᵀu beside the segment (n its unit normal: only the normal
+    motion changes d) and 2‖φ̇‖² + 2pᵀu past an end (a disk round it), so as for the disk (★)
+
+        (2p)ᵀ u ≥ −2 w − (k₁ + k₂) ḣ − k₁k₂ h,   w = (nᵀφ̇)² or ‖φ̇‖².
+
+    Args:
+        x: Planner state [φx, φy, φ̇x, φ̇y] in m and m/s, shape (4,).
+        barrier: The wall.
+        k1: First class-K gain k₁ > 0 [1/s].
+        k2: Second class-K gain k₂ > 0 [1/s].
+
+    Returns:
+        ``(a, b, h)`` as :func:`barrier_constraint`.
+    """
+    if not (k1 > 0.0 and k2 > 0.0):
+        raise ValueError(f"k1 and k2 must be > 0 [1/s], got {k1!r}, {k2!r}")
+    qx, qy, inside = barrier.nearest(x)
+    px, py = float(x[0]) - qx, float(x[1]) - qy
+    vx, vy = float(x[2]), float(x[3])
+    h = px * px + py * py - barrier.radius * barrier.radius
+    h_dot = 2.0 * (px * vx + py * vy)
+    if inside:
+        dx, dy = barrier.end[0] - barrier.start[0], barrier.end[1] - barrier.start[1]
+        normal_speed = (vx * dy - vy * dx) / math.hypot(dx, dy)
+        w = normal_speed * normal_speed
+    else:
+        w = vx * vx + vy * vy
+    b = -2.0 * w - (k1 + k2) * h_dot - k1 * k2 * h
+    return np.array((2.0 * px, 2.0 * py)), b, h
+
+
 def footprint_radius(size_xy: ArrayLike) -> float:
     """Centre-to-vertex distance of a rectangular footprint, r = ½√(sx² + sy²) [m].
 

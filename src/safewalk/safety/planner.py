@@ -36,7 +36,13 @@ from numpy.typing import NDArray
 
 from safewalk.config import SafetyConfig
 from safewalk.geometry import HeadingFrame
-from safewalk.safety.cbf import DiskBarrier, barrier_constraint, margin_for_extent
+from safewalk.safety.cbf import (
+    DiskBarrier,
+    SegmentBarrier,
+    barrier_constraint,
+    margin_for_extent,
+    segment_constraint,
+)
 from safewalk.safety.filters import FILTERS, FilterResult
 
 
@@ -52,6 +58,7 @@ class PlannerStep:
         result: The filter's output (input, status, per-level slack, exit flags).
         h: Barrier value of each obstacle at the planner state, with its margin [m²].
         levels: The priority levels used, highest first (obstacle indices).
+        wall_h: Barrier value of each wall at the planner state [m²].
     """
 
     command: NDArray[np.float64]
@@ -61,6 +68,7 @@ class PlannerStep:
     result: FilterResult
     h: NDArray[np.float64]
     levels: tuple[tuple[int, ...], ...]
+    wall_h: NDArray[np.float64]
 
 
 class SafetyPlanner:
@@ -78,6 +86,9 @@ class SafetyPlanner:
         heading: Heading defining the frame of ``velocity_box`` [rad].
         fixed_order: Obstacle indices, highest priority first, that replace the order passed
             to :meth:`step` (``controller.safety.priority``); empty: use the passed order.
+        walls: The known walls, each a barrier h = d² − ρ² with ρ its half thickness plus the
+            robot's reach and tracking margin (`wall_radius`). Their conditions join the
+            primary level whatever the filter: hard, never relaxed for a box.
 
     Raises:
         ValueError: On non-positive limits or gains, or negative radii.
@@ -85,7 +96,8 @@ class SafetyPlanner:
 
     def __init__(self, config: SafetyConfig, radii: Sequence[float], speed_max: float,
                  position_gain: float, velocity_box: tuple[float, float, float] | None = None,
-                 heading: float = 0.0, fixed_order: Sequence[int] = ()) -> None:
+                 heading: float = 0.0, fixed_order: Sequence[int] = (),
+                 walls: Sequence[SegmentBarrier] = ()) -> None:
         if not (speed_max > 0.0 and position_gain > 0.0):
             raise ValueError(f"speed_max and position_gain must be > 0, got {speed_max!r}, "
                              f"{position_gain!r}")
@@ -99,9 +111,15 @@ class SafetyPlanner:
         self.filter = FILTERS[config.filter].from_config(config)
         self.velocity_box = velocity_box
         self.fixed_order = tuple(fixed_order)
+        self.walls = tuple(walls)
         self._frame = HeadingFrame.from_yaw(heading)
         self.position = np.zeros(2)
         self.velocity = np.zeros(2)
+
+    @property
+    def keepout_radii(self) -> list[float]:
+        """Radius of each barrier's zero level round its centre, √(r_i² + ζ_i) [m]."""
+        return [math.sqrt(r * r + z) for r, z in zip(self.radii, self.margins, strict=True)]
 
     def reset(self, position: NDArray[np.float64], velocity: NDArray[np.float64]) -> None:
         """Start the planner at the robot's pelvis position and velocity [m, m/s]."""
@@ -163,8 +181,16 @@ class SafetyPlanner:
                                             obstacle_velocities[i][:2])
             rows.append((a, b))
         levels = _harden(self.filter.levels(self.fixed_order or order), hard)
-        condition_levels = self.filter.with_progress(
-            [[rows[i] for i in level] for level in levels], u_des)
+        level_rows = [[rows[i] for i in level] for level in levels]
+        wall_h = np.empty(len(self.walls))
+        if self.walls:
+            wall_rows = []
+            for j, wall in enumerate(self.walls):
+                a, b, wall_h[j] = segment_constraint(state, wall, cfg.k1, cfg.k2)
+                wall_rows.append((a, b))
+            level_rows = ([wall_rows + level_rows[0], *level_rows[1:]] if level_rows
+                          else [wall_rows])
+        condition_levels = self.filter.with_progress(level_rows, u_des)
         result = self.filter(state, u_des, condition_levels)
         u = result.u
         dt = self.dt
@@ -175,9 +201,20 @@ class SafetyPlanner:
             self.velocity *= max(forward_cap, 0.0) / forward
         for i, barrier in enumerate(barriers):
             h[i] = barrier.value(self.position)
+        for j, wall in enumerate(self.walls):
+            wall_h[j] = wall.value(self.position)
         command = self.velocity + cfg.tracking_gain * (self.position - np.asarray(pelvis[:2]))
         return PlannerStep(command, self.position.copy(), self.velocity.copy(), u_des, result,
-                           h, tuple(tuple(level) for level in levels))
+                           h, tuple(tuple(level) for level in levels), wall_h)
+
+
+def wall_radius(thickness: float, config: SafetyConfig) -> float:
+    """ρ of a wall's barrier [m].
+
+    Half its ``thickness`` [m] plus the robot's reach and tracking margin, the d + e of the
+    boxes' ζ (``config.extent + config.tracking_margin``).
+    """
+    return 0.5 * thickness + config.extent + config.tracking_margin
 
 
 def _harden(levels: list[list[int]], hard: Sequence[int]) -> list[list[int]]:

@@ -12,6 +12,12 @@ A scenario is a TOML file (or a built-in name, one of the files in ``safewalk/sc
     size = [0.3, 0.3, 0.3]    # full edge lengths x, y, z [m]
     mass_kg = 15.0            # ground truth, hidden from the controller
     friction = 0.5            # box-floor Coulomb coefficient, known to the controller
+    [[walls]]                 # static walls, known to the controller
+    name = "left"
+    start = [-0.5, 0.9]       # one end of the centre line x, y [m]
+    end = [4.0, 0.9]
+    thickness = 0.1           # [m], optional
+    height = 1.0              # [m], optional
     [[pushes]]                # external force on the pelvis
     start_s = 4.0
     duration_s = 0.2
@@ -60,6 +66,7 @@ from safewalk.scenario.schema import (
     Perception,
     Push,
     Scenario,
+    Wall,
 )
 from safewalk.scenario.writer import scenario_to_dict, scenario_to_toml
 
@@ -80,6 +87,7 @@ __all__ = [
     "Randomization",
     "Scenario",
     "ScenarioError",
+    "Wall",
     "builtin_names",
     "load_scenario",
     "load_sweep_scenario",

@@ -17,6 +17,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from safewalk.config import ControllerConfig
 from safewalk.scenario.binder import did_you_mean
@@ -37,6 +38,7 @@ __all__ = [
     "Perception",
     "Push",
     "Scenario",
+    "Wall",
 ]
 
 # Plausibility limits. They are far outside what the controller handles; their job is to turn a
@@ -55,6 +57,10 @@ MAX_FRICTION = 2.0
 """Largest box-floor friction coefficient."""
 MAX_PUSH_FORCE_N = 5000.0
 """Largest push force magnitude [N]."""
+MAX_WALL_THICKNESS_M = 2.0
+"""Largest wall thickness [m]."""
+MAX_WALL_HEIGHT_M = 5.0
+"""Largest wall height [m]."""
 MAX_POSITION_NOISE_M = 1.0
 MAX_VELOCITY_NOISE_MPS = 10.0
 MAX_YAW_NOISE_RAD = math.pi
@@ -143,19 +149,93 @@ class Obstacle:
 
         Corner = c + R(yaw) (±sx/2, ±sy/2).
         """
-        cos_y, sin_y = math.cos(self.yaw), math.sin(self.yaw)
-        hx, hy = self.size[0] / 2.0, self.size[1] / 2.0
-        cx, cy = self.position
-        return [
-            (cx + a * hx * cos_y - b * hy * sin_y, cy + a * hx * sin_y + b * hy * cos_y)
-            for a, b in ((1, 1), (-1, 1), (-1, -1), (1, -1))
-        ]
+        return _rectangle_corners(self)
 
     def to_local(self, x: float, y: float) -> tuple[float, float]:
         """World point → box frame: R(yaw)ᵀ (p − c) [m]."""
-        dx, dy = x - self.position[0], y - self.position[1]
-        cos_y, sin_y = math.cos(self.yaw), math.sin(self.yaw)
-        return dx * cos_y + dy * sin_y, -dx * sin_y + dy * cos_y
+        return _to_local(self, x, y)
+
+
+class _Footprint(Protocol):
+    """A yawed rectangle on the floor (a box's or a wall's footprint)."""
+
+    position: tuple[float, float]
+    size: tuple[float, float, float]
+    yaw: float
+
+    def corners(self) -> list[tuple[float, float]]: ...
+
+    def to_local(self, x: float, y: float) -> tuple[float, float]: ...
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A static wall standing on the floor, immovable and known to the controller.
+
+    Attributes:
+        name: Label, unique among walls and boxes (results carry it in ``min_h``).
+        start: One end of its centre line, x, y [m].
+        end: The other end, x, y [m]; at least the thickness away from the start.
+        thickness: Full thickness across the centre line [m].
+        height: Height above the floor [m].
+    """
+
+    name: str
+    start: tuple[float, float]
+    end: tuple[float, float]
+    thickness: float = 0.1
+    height: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _OBSTACLE_NAME.match(self.name):
+            raise ScenarioError(
+                "expected a name of letters, digits, '_' or '-' starting with a letter or '_', "
+                f"got {self.name!r}",
+                path=("name",),
+            )
+        for key in ("start", "end"):
+            _check_finite(key, getattr(self, key), 2)
+            _check_extent(key, getattr(self, key))
+        _check_finite("thickness", (self.thickness,))
+        if not 0.0 < self.thickness <= MAX_WALL_THICKNESS_M:
+            raise ScenarioError(f"expected a thickness in (0, {MAX_WALL_THICKNESS_M:g}] m, "
+                                f"got {self.thickness!r}", path=("thickness",))
+        _check_finite("height", (self.height,))
+        if not 0.0 < self.height <= MAX_WALL_HEIGHT_M:
+            raise ScenarioError(f"expected a height in (0, {MAX_WALL_HEIGHT_M:g}] m, "
+                                f"got {self.height!r}", path=("height",))
+        if self.length < self.thickness:
+            raise ScenarioError(f"expected start and end at least the thickness "
+                                f"({self.thickness:g} m) apart, got {self.length:.3g} m",
+                                path=("end",))
+
+    @property
+    def length(self) -> float:
+        """Length of the centre line [m]."""
+        return math.dist(self.start, self.end)
+
+    @property
+    def position(self) -> tuple[float, float]:
+        """Centre of the footprint, x, y [m]."""
+        return ((self.start[0] + self.end[0]) / 2.0, (self.start[1] + self.end[1]) / 2.0)
+
+    @property
+    def yaw(self) -> float:
+        """Direction of the centre line [rad]."""
+        return math.atan2(self.end[1] - self.start[1], self.end[0] - self.start[0])
+
+    @property
+    def size(self) -> tuple[float, float, float]:
+        """Full extents along its own x (the centre line), y and z [m]."""
+        return (self.length, self.thickness, self.height)
+
+    def corners(self) -> list[tuple[float, float]]:
+        """Footprint corners in the world frame [m], counter-clockwise."""
+        return _rectangle_corners(self)
+
+    def to_local(self, x: float, y: float) -> tuple[float, float]:
+        """World point → wall frame (x along the centre line from its middle) [m]."""
+        return _to_local(self, x, y)
 
 
 @dataclass(frozen=True)
@@ -228,6 +308,8 @@ class Scenario:
         start_yaw: Initial heading [rad]; 0 faces +x.
         obstacles: Free boxes; unique names, no two overlapping, none within
             ``ROBOT_RADIUS_M`` of the start.
+        walls: Static walls known to the controller; names unique among walls and boxes, none
+            overlapping a box or within ``ROBOT_RADIUS_M`` of the start or the goal.
         pushes: External forces on the pelvis; each starts before ``duration_s``.
         perception: Noise on the box states the controller sees.
         controller: Every controller gain, rate and limit.
@@ -243,6 +325,7 @@ class Scenario:
     goal: tuple[float, float]
     start_yaw: float = 0.0
     obstacles: tuple[Obstacle, ...] = ()
+    walls: tuple[Wall, ...] = ()
     pushes: tuple[Push, ...] = ()
     perception: Perception = field(default_factory=Perception)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -271,6 +354,7 @@ class Scenario:
             raise ScenarioError(f"expected a time > 0 s, got {self.stop_after_goal_s!r}",
                                 path=("stop_after_goal_s",))
         self._check_obstacles()
+        self._check_walls()
         self._check_priority()
         for i, push in enumerate(self.pushes):
             if push.start_s >= self.duration_s:
@@ -342,8 +426,49 @@ class Scenario:
                         related=(("obstacles", j),),
                     )
 
+    def _check_walls(self) -> None:
+        """Names unique among walls and boxes; no wall on a box, the start or the goal."""
+        names = {o.name: ("obstacles", i) for i, o in enumerate(self.obstacles)}
+        for i, wall in enumerate(self.walls):
+            key = f"walls[{wall.name}]"
+            if wall.name in names:
+                raise ScenarioError(
+                    f"duplicate name {wall.name!r}; wall and box names must be unique",
+                    key=f"{key}.name", path=("walls", i, "name"), related=(names[wall.name],))
+            names[wall.name] = ("walls", i)
+            for point in ("start", "goal"):
+                if _disk_hits_box(wall, getattr(self, point), ROBOT_RADIUS_M):
+                    raise ScenarioError(
+                        f"wall passes within {ROBOT_RADIUS_M} m of the {point} "
+                        f"{list(getattr(self, point))}",
+                        key=f"{key}.start", path=("walls", i, "start"), related=((point,),))
+            for j, box in enumerate(self.obstacles):
+                if _boxes_overlap(wall, box):
+                    raise ScenarioError(
+                        f"wall overlaps obstacles[{box.name}] (footprints intersect)",
+                        key=f"{key}.start", path=("walls", i, "start"),
+                        related=(("obstacles", j),))
 
-def _boxes_overlap(a: Obstacle, b: Obstacle) -> bool:
+
+def _rectangle_corners(shape: _Footprint) -> list[tuple[float, float]]:
+    """Corners c + R(yaw) (±sx/2, ±sy/2) of a footprint, counter-clockwise [m]."""
+    cos_y, sin_y = math.cos(shape.yaw), math.sin(shape.yaw)
+    hx, hy = shape.size[0] / 2.0, shape.size[1] / 2.0
+    cx, cy = shape.position
+    return [
+        (cx + a * hx * cos_y - b * hy * sin_y, cy + a * hx * sin_y + b * hy * cos_y)
+        for a, b in ((1, 1), (-1, 1), (-1, -1), (1, -1))
+    ]
+
+
+def _to_local(shape: _Footprint, x: float, y: float) -> tuple[float, float]:
+    """World point → footprint frame: R(yaw)ᵀ (p − c) [m]."""
+    dx, dy = x - shape.position[0], y - shape.position[1]
+    cos_y, sin_y = math.cos(shape.yaw), math.sin(shape.yaw)
+    return dx * cos_y + dy * sin_y, -dx * sin_y + dy * cos_y
+
+
+def _boxes_overlap(a: _Footprint, b: _Footprint) -> bool:
     """Exact footprint intersection of two yawed rectangles by the separating-axis theorem.
 
     Two convex polygons are disjoint iff their projections onto some edge normal are disjoint;
@@ -360,7 +485,7 @@ def _boxes_overlap(a: Obstacle, b: Obstacle) -> bool:
     return True
 
 
-def _disk_hits_box(box: Obstacle, centre: Sequence[float], radius: float) -> bool:
+def _disk_hits_box(box: _Footprint, centre: Sequence[float], radius: float) -> bool:
     """Whether a disk intersects the box footprint: distance to the closest point < radius."""
     lx, ly = box.to_local(centre[0], centre[1])
     gap_x = max(abs(lx) - box.size[0] / 2.0, 0.0)

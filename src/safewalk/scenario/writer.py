@@ -44,13 +44,13 @@ _MULTILINE_ARRAY = re.compile(r"\[\n((?: {4}[^\n\[\]{}]*,\n)+)\]")
 def scenario_to_toml(scenario: Scenario) -> str:
     """The resolved scenario as TOML: loading the text gives an equal scenario.
 
-    Empty ``obstacles``/``pushes`` arrays are left out (they are the defaults). tomli_w writes
-    every array one item per line; arrays of scalars are joined back onto one line, which is
-    the same TOML value.
+    Empty ``obstacles``/``walls``/``pushes`` arrays are left out (they are the defaults).
+    tomli_w writes every array one item per line; arrays of scalars are joined back onto one
+    line, which is the same TOML value.
     """
     data = scenario_to_dict(scenario)
     data.pop("source")
-    for key in ("obstacles", "pushes"):
+    for key in ("obstacles", "walls", "pushes"):
         if not data[key]:
             del data[key]
     body = tomli_w.dumps(data)

@@ -18,7 +18,7 @@ from safewalk.biped import Biped
 from safewalk.geometry import yaw_quat
 from safewalk.robots import DEFAULT_ROBOT, RobotLayout, RobotModel, robot_model
 from safewalk.robots.servos import make_pd_servos
-from safewalk.scenario import Obstacle
+from safewalk.scenario import Obstacle, Wall
 
 OFFSCREEN_SIZE = (1280, 720)
 FLOOR_HEIGHT = 0.0
@@ -88,13 +88,14 @@ class Scene:
 
 
 def build_scene(boxes: Sequence[BoxSpec] = (), timestep: float = 0.0005,
-                robot: str = DEFAULT_ROBOT) -> Scene:
-    """Compile a scene: the robot on the floor and the boxes.
+                robot: str = DEFAULT_ROBOT, walls: Sequence[Wall] = ()) -> Scene:
+    """Compile a scene: the robot on the floor, the boxes and the walls.
 
     Args:
         boxes: Free boxes to add.
         timestep: Simulation step [s].
         robot: Name of the robot in ``safewalk.robots.ROBOTS``.
+        walls: Static walls to add.
 
     Returns:
         The compiled scene.
@@ -112,6 +113,8 @@ def build_scene(boxes: Sequence[BoxSpec] = (), timestep: float = 0.0005,
     spec.delete(home)
     for box in boxes:
         _add_box(spec, box, entry.obstacle_bits)
+    for wall in walls:
+        _add_wall(spec, wall, boxes, entry.obstacle_bits)
     qpos = np.concatenate([home_qpos] + [
         np.array([*b.position, b.size[2] / 2, *yaw_quat(b.yaw)])
         for b in boxes
@@ -141,3 +144,22 @@ def _add_box(spec: mujoco.MjSpec, box: BoxSpec, collision_bits: int) -> None:
     spec.add_pair(name=f"floor-{box.name}", geomname1="floor", geomname2=f"box-{box.name}",
                   condim=3, friction=[box.friction, box.friction, 0.005, 0.0001, 0.0001],
                   solref=[0.005, 1.0])
+
+
+def _add_wall(spec: mujoco.MjSpec, wall: Wall, boxes: Sequence[BoxSpec],
+              collision_bits: int) -> None:
+    """A static wall (a box geom of the world body) meeting the robot and the boxes.
+
+    A box sliding along it meets it with the box's own μ (an explicit pair, as on the floor):
+    without one the contact would take the box geom's μ = 1.
+    """
+    half = np.array(wall.size) / 2
+    spec.worldbody.add_geom(name=f"wall-{wall.name}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                            size=half, pos=[*wall.position, half[2]], quat=yaw_quat(wall.yaw),
+                            contype=collision_bits, conaffinity=collision_bits, condim=3,
+                            rgba=[0.55, 0.6, 0.65, 1.0])
+    for box in boxes:
+        spec.add_pair(name=f"wall-{wall.name}-{box.name}", geomname1=f"wall-{wall.name}",
+                      geomname2=f"box-{box.name}", condim=3,
+                      friction=[box.friction, box.friction, 0.005, 0.0001, 0.0001],
+                      solref=[0.005, 1.0])

@@ -40,6 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from safewalk.kernel_types import B1, F1, F2, F2_ANY, I1, I1_32_ANY
+from safewalk.safety.cbf import SegmentBarrier
+from safewalk.safety.route import segment_pair_distances
 
 __all__ = [
     "ContactForceReader",
@@ -363,3 +365,37 @@ def disk_clearance(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np
                                     np.asarray(geoms, dtype=np.intp), centre,
                                     np.array([radius], dtype=float),
                                     np.array([height], dtype=float))[0])
+
+
+def wall_clearances(geom_xpos: NDArray[np.float64], geom_xmat: NDArray[np.float64],
+                    geom_size: NDArray[np.float64], capsules: NDArray[np.intp],
+                    walls: Sequence[SegmentBarrier]) -> NDArray[np.float64]:
+    """Horizontal gap between capsule geoms and each wall [m] (metrics only).
+
+    A capsule is the segment [a, b] = c ∓ ℓ e_z grown by ρ (as in :func:`disk_clearances_nb`);
+    a wall, taller than the robot, is the vertical slab over the band within t/2 of its centre
+    line (``SegmentBarrier.radius`` = t/2 here). The gap is the distance between the capsule's
+    horizontal projection and the centre line, less ρ and t/2: exact beside the wall, up to
+    (√2 − 1) t/2 generous at its square ends.
+
+    Args:
+        geom_xpos: ``data.geom_xpos`` (ngeom, 3) [m].
+        geom_xmat: ``data.geom_xmat`` (ngeom, 9).
+        geom_size: ``model.geom_size`` (ngeom, 3): a capsule's ρ and ℓ first [m].
+        capsules: Capsule geom ids (c,) (:func:`capsule_geoms`).
+        walls: Each wall's centre line, its radius the half thickness [m].
+
+    Returns:
+        ``(n,)`` gaps [m]; negative where a capsule reaches into a wall.
+    """
+    if not walls:
+        return np.zeros(0)
+    centres = geom_xpos[capsules, :2]
+    axes = geom_xmat[capsules].reshape(-1, 3, 3)[:, :2, 2]  # horizontal part of e_z
+    half = geom_size[capsules, 1][:, None]
+    rho = geom_size[capsules, 0]
+    starts, ends = centres - half * axes, centres + half * axes
+    wall_starts = np.array([w.start for w in walls])
+    wall_ends = np.array([w.end for w in walls])
+    distance = segment_pair_distances(starts, ends, wall_starts, wall_ends)  # (c, n)
+    return np.min(distance - rho[:, None], axis=0) - np.array([w.radius for w in walls])

@@ -145,8 +145,17 @@ def _path_panel(ax: Any, scenario: Scenario, runs: Sequence[MethodResult],
             radius = math.sqrt(margin["radius_m"] ** 2 + margin["zeta_robot"])
             ax.add_patch(Circle(o.position, radius, fill=False, ls="--", color="0.35",
                                 label="safety disk h = 0 (at the start)" if k == 0 else None))
+    for k, wall in enumerate(scenario.walls):
+        ax.add_patch(Polygon(_box_outline(*wall.position, wall.yaw, wall.size), closed=True,
+                             facecolor="0.45", edgecolor="0.2",
+                             label="walls" if k == 0 else None))
     for r in runs:
         colour = COLOURS[r.method]
+        route = (r.summary.get("route") or {}).get("waypoints") or []
+        if route:
+            corners = np.array(route)
+            ax.plot(corners[:, 0], corners[:, 1], "D", color=colour, ms=5, mfc="none",
+                    label=f"{r.method} route corners (last replan)")
         pelvis = logs[r.method]["pelvis"]
         ax.plot(pelvis[:, 0], pelvis[:, 1], color=colour, lw=1.6, label=f"{r.method} pelvis")
         for k, o in enumerate(scenario.obstacles):

@@ -139,7 +139,7 @@ def render(scenario: Scenario, times: np.ndarray, poses: np.ndarray, end_s: floa
     from safewalk.world.scene import BoxSpec, build_scene
 
     boxes = [BoxSpec.from_obstacle(o) for o in scenario.obstacles]
-    model = build_scene(boxes).model
+    model = build_scene(boxes, walls=scenario.walls).model
     data = mujoco.MjData(model)
     shown = n_shown(times, end_s)
     snap_at = set(snapshot_at)
