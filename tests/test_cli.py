@@ -395,7 +395,7 @@ SYNOPSES = {
 def test_synopsis_lists_every_command_with_its_real_options(where):
     entries = synopsis_entries(SYNOPSES[where]())
     commands = {"run", "compare", "sweep", "estimate", "scenario list", "scenario show",
-                "bench", "margin", "view"}
+                "bench", "margin", "capability", "view"}
     assert set(entries) == commands
     # Each option of the parser, [bracketed] exactly when it is optional, and no other.
     wrong = [entry for command, entry in entries.items()

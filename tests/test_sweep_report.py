@@ -81,3 +81,19 @@ def test_slide_force_bins_pushable_subset_and_heavier_contact():
     falls = report["fall_bins"]["lighter_slide_force_n"]["methods"]["cbf"]
     assert [b["count"] for b in falls] == [0, 5]
     assert len(report["bins"]["lighter_slide_force_n"]["edges"]) == 3
+
+
+def test_hard_barriers_are_the_heavier_box_the_walls_and_the_boxes_held_hard():
+    safe = pushed_record(0, light_kg=5.0, mu=0.5, reached=True, fell=False)
+    wall_hit = pushed_record(1, light_kg=5.0, mu=0.5, reached=True, fell=False)
+    wall_hit["min_h"]["left"] = -0.01  # a wall: a min_h name that is not a box
+    held_hit = pushed_record(2, light_kg=15.0, mu=0.5, reached=False, fell=False)
+    held_hit["min_h"]["light"] = -0.02
+    held_hit["push_decisions"] = {"light": {"push": False}, "heavy": {"push": False}}
+    pushed = pushed_record(3, light_kg=5.0, mu=0.5, reached=True, fell=False)
+    pushed["min_h"]["light"] = -0.3  # pushed on purpose: not a hard barrier
+    pushed["push_decisions"] = {"light": {"push": True}, "heavy": {"push": False}}
+    stats = summarize([safe, wall_hit, held_hit, pushed])["methods"]["cbf"]
+    assert stats["hard_barrier_violation"]["count"] == 2
+    assert stats["hard_barrier_violation"]["n"] == 4
+    assert stats["primary_cbf_violation"]["count"] == 0

@@ -121,7 +121,7 @@ _SAFETY_RANGES = {
     "velocity_gain": positive(1e3, "1/s"), "tracking_gain": positive(1e3, "1/s"),
     "max_lead": positive(10.0, "m"), "extent": Range(0.0, 2.0, "m"),
     "tracking_margin": Range(0.0, 1.0, "m"), "k_brake": positive(1e3, "1/s"),
-    "push_capability_n": positive(1e12, "N"),
+    "push_capability_n": positive(1e12, "N"), "push_sigmas": Range(0.0, 10.0),
 }
 _FOOTHOLD_RANGES = {
     "clearance": Range(0.0, 0.5, "m"), "push_depth": Range(0.0, 0.5, "m"),
@@ -531,6 +531,10 @@ class SafetyConfig:
             is still held hard). Measured on 20 draws of the paper scenario (seed 0, ``cbf``):
             every draw reached was one whose lighter box slides at ≤ 35 N, and the falls at
             the lighter box were at 43–72 N, hence 40 N.
+        push_sigmas: z of the decision: a box is pushed only if F̂ + z σ_F ≤ the capability,
+            σ_F = μ σ_m g the estimate's standard uncertainty; one without an uncertainty is
+            held hard. 0 decides on the estimate alone. Measured (seed 0, 20 draws): the one
+            fall left pushed a 22 kg box estimated at 39 ± 32 N.
     """
 
     filter: str = "paper"
@@ -547,6 +551,7 @@ class SafetyConfig:
     k_brake: float = 2.0
     priority: tuple[str, ...] = ()
     push_capability_n: float = 40.0
+    push_sigmas: float = 1.0
 
     def __post_init__(self) -> None:
         if self.filter not in FILTERS:

@@ -48,6 +48,7 @@ class DetourReport(NamedTuple):
         blocked_since_s: Start of the last stretch without a route [s], or None.
         routed_round: Box indices the last route kept clear of (every box, or the hard ones;
             the walls always).
+        held_hard: The boxes not to push at the last replan (the primary barrier level).
         replans: Number of route replans.
         waypoints: The last route's corners, goal last, [[x, y], ...] [m].
     """
@@ -57,6 +58,7 @@ class DetourReport(NamedTuple):
     blocked: bool
     blocked_since_s: float | None
     routed_round: tuple[int, ...]
+    held_hard: tuple[int, ...]
     replans: int
     waypoints: tuple[tuple[float, float], ...]
 
@@ -84,6 +86,7 @@ class Detour:
         self._next_replan = -math.inf
         self._route: Route | None = None
         self._routed_round: tuple[int, ...] = ()
+        self._held_hard: tuple[int, ...] = ()
         self._keepouts = self.walls
         self._blocked_since: float | None = None
         self._replans = 0
@@ -163,6 +166,7 @@ class Detour:
                 hard: tuple[int, ...]) -> None:
         cfg = self.config
         self._replans += 1
+        self._held_hard = hard
         route = None
         for routed in (tuple(range(len(boxes))), hard):
             keepouts = boxes.subset(routed) + self.walls
@@ -212,4 +216,4 @@ class Detour:
         waypoints = () if self._route is None else tuple(
             (float(x), float(y)) for x, y in self._route.waypoints)
         return DetourReport(self.engaged_s, self.trigger, self.blocked, self._blocked_since,
-                            self._routed_round, self._replans, waypoints)
+                            self._routed_round, self._held_hard, self._replans, waypoints)

@@ -11,6 +11,8 @@ Subcommands::
                    [--set KEY=VALUE ...]
     safewalk margin [SCENARIO] [--n N] [--validate N] [--workers W] [--seed S] [--out DIR]
                     [--set KEY=VALUE ...]
+    safewalk capability [SCENARIO] [--forces N [N ...]] [--n N] [--workers W] [--seed S]
+                        [--out DIR] [--set KEY=VALUE ...]
     safewalk sweep SCENARIO --n N --method M [M ...] --out DIR [--workers W]
                    [--backend local|ray] [--ray-address ADDRESS] [--seed S] [--resume]
                    [--set KEY=VALUE ...]
@@ -19,9 +21,9 @@ Subcommands::
                      [--video-size WxH] [--set KEY=VALUE ...] [--quiet]
 
 Exit codes: 0 the command completed (for ``run``: the episode ran to an end, whatever its status —
-reached, fell, timeout and diverged are results, not errors); 1 the simulation could not start
-(model not found, simulator unavailable); 2 a usage or input error (bad argument, invalid
-scenario), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Every error is one line
+reached, fell, timeout, blocked and diverged are results, not errors); 1 the simulation could
+not start (model not found, simulator unavailable); 2 a usage or input error (bad argument,
+invalid scenario), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Every error is one line
 ``safewalk: error: ...`` on stderr, never a traceback; bugs inside the simulation stack are not
 caught here, so they keep their traceback. Warnings of the stack (why a run fell or diverged,
 what degraded it) are lines ``safewalk: warning: ...`` on stderr.

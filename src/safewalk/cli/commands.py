@@ -19,6 +19,7 @@ from safewalk.cli.common import (
     load_runner,
     non_negative_int,
     positive_int,
+    positive_newtons,
     positive_seconds,
 )
 from safewalk.methods import DEFAULT_METHOD, METHOD_NAMES
@@ -427,6 +428,55 @@ def _add_margin(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_cmd_margin)
 
 
+def _cmd_capability(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    from safewalk.experiments import capability
+    from safewalk.io import atomic_write_json
+
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"argument --out: {out_dir} exists and is not a directory")
+    report = call_stack(capability.study, args.forces, n=args.n, seed=args.seed,
+                        workers=args.workers, base=scenario)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out_dir / "capability.json", report)
+    for row in report["forces"]:
+        counts = ", ".join(f"{k} {v}" for k, v in row["statuses"].items())
+        low, high = row["fall_ci95"]
+        print(f"{row['force_n']:6.1f} N: {counts} (falls {100 * row['fall_rate']:.0f} % "
+              f"[{100 * low:.1f}, {100 * high:.1f}])")
+    cap, nxt = report["capability_n"], report["next_force_n"]
+    if cap is None:
+        print(f"capability: below {nxt:g} N (a run fell at the smallest force)")
+    elif nxt is None:
+        print(f"capability: at least {cap:g} N (nothing fell up to the largest force)")
+    else:
+        print(f"capability: {cap:g} N (nothing fell up to it; a run fell at {nxt:g} N); "
+              f"set controller.safety.push_capability_n = {cap:g}")
+    print(f"results: {out_dir}")
+    return 0
+
+
+def _add_capability(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "capability", help="measure the gait's push capability: the largest box slide force "
+        "it pushes aside without falling, from closed-loop runs")
+    add_scenario_arguments(parser, optional=True, default="paper")
+    parser.add_argument("--forces", type=positive_newtons, nargs="+", metavar="N",
+                        default=[10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0],
+                        help="slide forces of the lighter box to try [N] "
+                        "(default: 10 20 ... 80)")
+    parser.add_argument("--n", type=positive_int, default=4,
+                        help="draws per force (default: 4)")
+    parser.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
+                        help="processes (default: the number of CPUs)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="first seed of the draws (default: 0)")
+    parser.add_argument("--out", metavar="DIR", default="results/capability",
+                        help="output directory (default: results/capability)")
+    parser.set_defaults(handler=_cmd_capability)
+
+
 COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_run,
     _add_compare,
@@ -435,6 +485,7 @@ COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_scenario,
     _add_bench,
     _add_margin,
+    _add_capability,
     _add_view,
 )
 """Subcommand registrars, in help order (compare, sweep, estimate, view go here)."""

@@ -90,6 +90,17 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+def positive_newtons(text: str) -> float:
+    """A positive, finite force in newtons (an argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a force in N, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a positive force in N, got {text!r}")
+    return value
+
+
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, optional: bool = False,
                             default: str = DEFAULT_BENCH_SCENARIO) -> None:
     """The SCENARIO argument (optional, with ``default``, if ``optional``) and ``--set``."""

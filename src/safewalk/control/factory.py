@@ -100,12 +100,13 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     priority = (lambda: interaction.order) if interaction else None
     hard = None
     if interaction is not None:
-        sensing, capability = interaction, cfg.safety.push_capability_n
+        sensing, safety_cfg = interaction, cfg.safety
 
         def hard() -> list[int]:
-            """Boxes whose estimated slide force is beyond the push capability, or unknown."""
+            """Boxes whose slide force may be beyond the push capability, or is unknown."""
             return [i for i in range(len(obstacles))
-                    if not sensing.push_decision(i, capability).push]
+                    if not sensing.push_decision(i, safety_cfg.push_capability_n,
+                                                 safety_cfg.push_sigmas).push]
 
     detour = None
     if safety is not None and cfg.route.enabled:

@@ -41,8 +41,8 @@ class PushDecision(NamedTuple):
         slide_force_std_n: μ σ_m g, the standard uncertainty of that force [N]; None if the
             estimate has none.
         capability_n: The largest slide force the robot pushes [N].
-        push: Whether the box is pushed; a box beyond the capability, or of unknown mass, is
-            held by a hard barrier instead.
+        push: Whether the box is pushed; a box that may be beyond the capability (F + z σ_F
+            above it), or of unknown mass, is held by a hard barrier instead.
     """
 
     slide_force_n: float | None
@@ -69,17 +69,25 @@ def slide_force(friction: float, estimates: BoxEstimates | None
     return friction * best.mass_kg * GRAVITY, std
 
 
-def push_decision(friction: float, estimates: BoxEstimates | None,
-                  capability_n: float) -> PushDecision:
-    """Decide whether a box is pushed: F = μ m̂ g ≤ capability, with a known mass.
+def push_decision(friction: float, estimates: BoxEstimates | None, capability_n: float,
+                  sigmas: float = 0.0) -> PushDecision:
+    """Decide whether a box is pushed: F̂ + z σ_F ≤ capability, F̂ = μ m̂ g.
 
     Args:
         friction: The box's declared Coulomb coefficient μ [-].
         estimates: Its mass estimates, or None if it was not probed.
         capability_n: The push capability [N].
+        sigmas: z ≥ 0; with z > 0 an estimate without an uncertainty is not pushed.
+
+    Returns:
+        The decision: not to push a box of unknown mass, or one whose force may exceed the
+        capability.
     """
     force, std = slide_force(friction, estimates)
-    return PushDecision(force, std, capability_n, force is not None and force <= capability_n)
+    if force is None or (sigmas > 0.0 and std is None):
+        return PushDecision(force, std, capability_n, False)
+    bound = force + sigmas * (std or 0.0)
+    return PushDecision(force, std, capability_n, bound <= capability_n)
 
 
 class InteractionSnapshot(NamedTuple):
@@ -142,10 +150,11 @@ class InteractionSensing:
         """μ m̂ g of a probed box [N] (`slide_force`); None while its mass is unknown."""
         return slide_force(self.estimator.frictions[box], self.estimator.estimates.get(box))[0]
 
-    def push_decision(self, box: int, capability_n: float) -> PushDecision:
+    def push_decision(self, box: int, capability_n: float, sigmas: float = 0.0
+                      ) -> PushDecision:
         """Whether ``box`` may be pushed now (`push_decision`, from the current estimate)."""
         return push_decision(self.estimator.frictions[box], self.estimator.estimates.get(box),
-                             capability_n)
+                             capability_n, sigmas)
 
     def update(self, stance: int, boxes: BoxView, measured_box: int | None,
                pd_torque: NDArray[np.float64], swing_error: float) -> None:

@@ -272,7 +272,8 @@ class Episode:
         summary = build_summary(scenario, self.method, self.seed, status, wall, self.scene, d,
                                 account, ctrl.record, ctrl.composition, report,
                                 self._barrier_threshold, self._box_radii, detour)
-        summary["status_detail"] = status_detail(status, reason, fault, float(d.time), summary)
+        summary["status_detail"] = status_detail(status, reason, fault, float(d.time), summary,
+                                                 [w.name for w in scenario.walls])
         summary["fault"] = fault
         probe = ctrl.behaviour.probe
         abandoned = [self.scene.box_names[i] for i in (probe.abandoned if probe else ())]

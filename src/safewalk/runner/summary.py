@@ -96,24 +96,29 @@ def _push_decisions(scenario: Scenario, report: InteractionReport | None
     """Each probed scene's push decision per box (`push_decision`); {} without probing."""
     if report is None:
         return {}
-    capability = scenario.controller.safety.push_capability_n
-    return {o.name: push_decision(o.friction, report.estimates.get(i), capability)._asdict()
+    safety = scenario.controller.safety
+    return {o.name: push_decision(o.friction, report.estimates.get(i), safety.push_capability_n,
+                                  safety.push_sigmas)._asdict() | {"sigmas": safety.push_sigmas}
             for i, o in enumerate(scenario.obstacles)}
 
 
-def _hard_boxes(summary: dict[str, Any]) -> str:
-    """The boxes decided not to push, with their slide force against the capability."""
-    parts = []
-    for name, d in summary["push_decisions"].items():
-        if d["push"]:
-            continue
-        if d["slide_force_n"] is None:
-            parts.append(f"'{name}': mass unknown")
-            continue
-        std = f" ± {d['slide_force_std_n']:.0f}" if d["slide_force_std_n"] is not None else ""
-        parts.append(f"'{name}': slides at {d['slide_force_n']:.0f}{std} N > "
-                     f"{d['capability_n']:g} N capability")
-    return "; ".join(parts) if parts else "none beyond the push capability"
+def _blocked_by(summary: dict[str, Any], walls: list[str]) -> str:
+    """What closes the way: the walls and each box held hard, with its push decision."""
+    parts = [f"walls {', '.join(walls)}"] if walls else []
+    decisions = summary["push_decisions"]
+    for name in summary["route"]["held_hard"]:
+        d = decisions.get(name)
+        if d is None:
+            parts.append(f"'{name}' (the primary barrier)")
+        elif d["slide_force_n"] is None:
+            parts.append(f"'{name}' (mass unknown)")
+        else:
+            std = (f" ± {d['slide_force_std_n']:.0f}" if d["slide_force_std_n"] is not None
+                   else "")
+            parts.append(f"'{name}' (slides at {d['slide_force_n']:.0f}{std} N, "
+                         f"{'within' if d['push'] else 'beyond'} the {d['capability_n']:g} N "
+                         f"capability)")
+    return "; ".join(parts) if parts else "nothing named"
 
 
 def _route_summary(scene: Scene, detour: DetourReport | None) -> dict[str, Any] | None:
@@ -124,12 +129,13 @@ def _route_summary(scene: Scene, detour: DetourReport | None) -> dict[str, Any] 
             "blocked": detour.blocked,
             "blocked_since_s": detour.blocked_since_s,
             "routed_round": [scene.box_names[i] for i in detour.routed_round],
+            "held_hard": [scene.box_names[i] for i in detour.held_hard],
             "replans": detour.replans, "waypoints": [list(w) for w in detour.waypoints]}
 
 
 def status_detail(status: str, reason: str, fault: dict[str, Any] | None, t: float,
-                  summary: dict[str, Any]) -> str:
-    """One line saying why the run ended at time ``t`` [s]."""
+                  summary: dict[str, Any], walls: list[str] | None = None) -> str:
+    """One line saying why the run ended at time ``t`` [s] (``walls``: the scene's names)."""
     if status == "diverged" and fault is not None:
         return f"diverged at {fault['time_s']:.3f} s in {fault['layer']}: {fault['message']}"
     if status == "fell":
@@ -137,7 +143,7 @@ def status_detail(status: str, reason: str, fault: dict[str, Any] | None, t: flo
     if status == "blocked":
         route = summary["route"]
         return (f"blocked: from {route['blocked_since_s']:.2f} s no route to the goal clears "
-                f"the boxes not to push ({_hard_boxes(summary)}); stood "
+                f"what may not be pushed ({_blocked_by(summary, walls or [])}); stood "
                 f"{summary['goal_error_m']:.3f} m from the goal to {t:.2f} s")
     if status == "reached":
         return (f"reached the goal at {summary['time_to_goal_s']:.2f} s; final error "

@@ -44,6 +44,7 @@ from safewalk.safety.cbf import (
     segment_constraint,
 )
 from safewalk.safety.filters import FILTERS, FilterResult
+from safewalk.safety.filters.base import Constraint, Level
 
 
 @dataclass(frozen=True)
@@ -181,14 +182,14 @@ class SafetyPlanner:
                                             obstacle_velocities[i][:2])
             rows.append((a, b))
         levels = _harden(self.filter.levels(self.fixed_order or order), hard)
-        level_rows = [[rows[i] for i in level] for level in levels]
+        level_rows: list[Level] = [[rows[i] for i in level] for level in levels]
         wall_h = np.empty(len(self.walls))
         if self.walls:
-            wall_rows = []
+            wall_rows: list[Constraint] = []
             for j, wall in enumerate(self.walls):
                 a, b, wall_h[j] = segment_constraint(state, wall, cfg.k1, cfg.k2)
                 wall_rows.append((a, b))
-            level_rows = ([wall_rows + level_rows[0], *level_rows[1:]] if level_rows
+            level_rows = ([[*wall_rows, *level_rows[0]], *level_rows[1:]] if level_rows
                           else [wall_rows])
         condition_levels = self.filter.with_progress(level_rows, u_des)
         result = self.filter(state, u_des, condition_levels)

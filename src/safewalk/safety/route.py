@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.sparse.csgraph import csgraph_from_dense, dijkstra
 
 _INSIDE_SLACK = 1e-6
@@ -80,11 +80,11 @@ class Keepouts:
                              f"{len(self.radii)} radii")
 
     @classmethod
-    def disks(cls, centres: NDArray[np.float64], radii: NDArray[np.float64]) -> Keepouts:
+    def disks(cls, centres: ArrayLike, radii: ArrayLike) -> Keepouts:
         """Disks of the given centres (k, ≥2) and radii (k,) [m]."""
-        centres = np.asarray(centres, float)
-        centres = centres[:, :2] if centres.ndim == 2 else centres.reshape(-1, 2)
-        return cls(centres, centres.copy(), radii)
+        points = np.asarray(centres, float)
+        points = points[:, :2] if points.ndim == 2 else points.reshape(-1, 2)
+        return cls(points, points.copy(), np.asarray(radii, float))
 
     def __len__(self) -> int:
         return len(self.radii)

@@ -159,9 +159,14 @@ class Obstacle:
 class _Footprint(Protocol):
     """A yawed rectangle on the floor (a box's or a wall's footprint)."""
 
-    position: tuple[float, float]
-    size: tuple[float, float, float]
-    yaw: float
+    @property
+    def position(self) -> tuple[float, float]: ...
+
+    @property
+    def size(self) -> tuple[float, float, float]: ...
+
+    @property
+    def yaw(self) -> float: ...
 
     def corners(self) -> list[tuple[float, float]]: ...
 

@@ -93,13 +93,32 @@ def _rate(flags: Sequence[bool]) -> dict[str, Any] | None:
     return {"count": count, "n": len(flags), "rate": count / len(flags), "ci95": [low, high]}
 
 
+def _hard_names(record: Mapping[str, Any]) -> list[str]:
+    """The barriers a record must never break: the heavier box, the walls, the boxes held hard.
+
+    A wall is a ``min_h`` name that is not a drawn box; a box held hard is one whose push
+    decision (``push_decisions``) was not to push.
+    """
+    boxes = set(record["params"].get("obstacles") or ())
+    names = {name for name in (record.get("min_h") or {}) if name not in boxes}
+    names.update(name for name, d in (record.get("push_decisions") or {}).items()
+                 if not d["push"])
+    if record["params"].get("heavier") is not None:
+        names.add(record["params"]["heavier"])
+    return sorted(names)
+
+
 def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    violations, orders, times, touched = [], [], [], []
+    violations, orders, times, touched, hard = [], [], [], [], []
     for r in records:
         heavier = r["params"]["heavier"]
-        h = (r.get("min_h") or {}).get(heavier)
+        min_h = r.get("min_h") or {}
+        h = min_h.get(heavier)
         if heavier is not None and h is not None:
             violations.append(h < 0.0)
+        values = [min_h[name] for name in _hard_names(r) if min_h.get(name) is not None]
+        if values:
+            hard.append(min(values) < 0.0)
         priority = r.get("priority") or []
         if heavier is not None and priority:
             orders.append(priority[0] == heavier)
@@ -115,6 +134,7 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "success": _rate([bool(r.get("reached_goal")) for r in records]),
         "fall": _rate([bool(r.get("fell")) for r in records]),
         "primary_cbf_violation": _rate(violations),
+        "hard_barrier_violation": _rate(hard),
         "mass_order_accuracy": _rate(orders),
         "median_time_to_goal_s": statistics.median(times) if times else None,
         "heavier_touched_after_probing": _rate(touched),
@@ -161,6 +181,7 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     Returns:
         ``episodes`` (count), ``methods`` (per method: ``episodes``, ``statuses``, ``success``,
         ``fall``, ``primary_cbf_violation`` (min h of the heavier box < 0),
+        ``hard_barrier_violation`` (min h < 0 for the heavier box, a wall or a box held hard),
         ``mass_order_accuracy`` (first of ``priority`` is the heavier box),
         ``median_time_to_goal_s`` of the successes, ``heavier_touched_after_probing`` (a
         robot–box contact on the heavier box after probing, from the contact truth), and
@@ -201,15 +222,16 @@ def _markdown(report: Mapping[str, Any]) -> str:
         "",
         f"{report['episodes']} episode records. Rates with their 95 % Wilson interval [%].",
         "",
-        "| method | episodes | success | fall | primary CBF violation | mass order right "
-        "| median time to goal | heavier box touched after probing |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | episodes | success | fall | primary CBF violation | hard barrier violation "
+        "| mass order right | median time to goal | heavier box touched after probing |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for method, s in report["methods"].items():
         time = s["median_time_to_goal_s"]
         lines.append(
             f"| {method} | {s['episodes']} | {_percent(s['success'])} | {_percent(s['fall'])} "
-            f"| {_percent(s['primary_cbf_violation'])} | {_percent(s['mass_order_accuracy'])} "
+            f"| {_percent(s['primary_cbf_violation'])} "
+            f"| {_percent(s['hard_barrier_violation'])} | {_percent(s['mass_order_accuracy'])} "
             f"| {'n/a' if time is None else f'{time:.2f} s'} "
             f"| {_percent(s['heavier_touched_after_probing'])} |")
     lines += ["", "Statuses: " + "; ".join(
