@@ -376,14 +376,8 @@ class FootholdConfig:
 class RouteConfig:
     """Detours round the boxes not to push (``safewalk.behaviour.detour``, ``safety.route``).
 
-    Only for the methods with the safety planner, after probing. The detour takes over the
-    planner's reference when the boxes not to push (and the walls) shut the straight way and
-    the way round them touches no other box, checked at ``replan_hz``, or when the planner
-    stalls (its speed below ``stall_speed`` for ``stall_time_s``, the goal unreached). From then
-    on its reference is the farthest corner in sight of the shortest route to the goal round
-    every box, replanned at ``replan_hz``, or, when there is none, round the hard ones only
-    (the pushable ones pushed). With no route at all the plan holds where it is and the
-    episode ends ``blocked``.
+    For the methods with the safety planner, after probing: the detour takes over the
+    planner's reference when the way is shut or the planner stalls (module docstring there).
 
     Attributes:
         enabled: Turn detours on.
@@ -445,9 +439,8 @@ class ProbeConfig:
         repoke_reach_gain: Each further poke's reach cap is max_reach (1 + gain · pokes so
             far) [-].
         approach_max_steps: Steps an approach may take before its box is abandoned unprobed
-            (mass unknown: held hard, never pushed) [-]. Measured: the robot stepped in place
-            5-7 cm short of a standoff for 20-40 s in 3 of 20 draws of the paper scenario (its
-            sway kept resetting the dwell); a normal approach takes 10-20 steps.
+            (mass unknown: held hard) [-]. Measured: 3 of 20 paper draws stepped in place 5-7 cm
+            short of a standoff for 20-40 s (the sway kept resetting the dwell).
     """
 
     enabled: bool = False
