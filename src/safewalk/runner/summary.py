@@ -93,7 +93,7 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
 
 def _push_decisions(scenario: Scenario, report: InteractionReport | None
                     ) -> dict[str, dict[str, Any]]:
-    """Each probed scene's push decision per box (`push_decision`); {} without probing."""
+    """Each box's push decision (`push_decision`) at the episode's end; {} without probing."""
     if report is None:
         return {}
     safety = scenario.controller.safety

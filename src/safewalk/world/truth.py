@@ -373,8 +373,9 @@ def wall_clearances(geom_xpos: NDArray[np.float64], geom_xmat: NDArray[np.float6
     """Horizontal gap between capsule geoms and each wall [m] (metrics only).
 
     A capsule is the segment [a, b] = c ∓ ℓ e_z grown by ρ (as in :func:`disk_clearances_nb`);
-    a wall, taller than the robot, is the vertical slab over the band within t/2 of its centre
-    line (``SegmentBarrier.radius`` = t/2 here). The gap is the distance between the capsule's
+    a wall is taken as the vertical slab over the band within t/2 of its centre line
+    (``SegmentBarrier.radius`` = t/2 here), of unbounded height: above a low wall's top the gap
+    is understated, never overstated. The gap is the distance between the capsule's
     horizontal projection and the centre line, less ρ and t/2: exact beside the wall, up to
     (√2 − 1) t/2 generous at its square ends.
 
