@@ -79,26 +79,23 @@ non_negative_int = _int_at_least(0, "a non-negative integer")
 positive_int = _int_at_least(1, "a positive whole number")
 
 
-def positive_seconds(text: str) -> float:
-    """A positive, finite number of seconds (an argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return value
+def _positive_number(kind: str) -> Callable[[str], float]:
+    """An argparse type: a positive, finite number, ``kind`` naming it ("number of seconds")."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind}, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0.0):
+            raise argparse.ArgumentTypeError(f"expected a positive {kind}, got {text!r}")
+        return value
+
+    return parse
 
 
-def positive_newtons(text: str) -> float:
-    """A positive, finite force in newtons (an argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a force in N, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"expected a positive force in N, got {text!r}")
-    return value
+positive_seconds = _positive_number("number of seconds")
+positive_newtons = _positive_number("force in N")
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, optional: bool = False,

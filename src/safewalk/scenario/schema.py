@@ -80,6 +80,16 @@ def _check_finite(path: str, values: Sequence[float], length: int | None = None)
             raise ScenarioError(f"expected a finite number, got {value!r}", path=(path, i))
 
 
+def _check_name(name: object) -> None:
+    """A box or wall name: letters, digits, ``_`` and ``-``, starting with a letter or ``_``."""
+    if not isinstance(name, str) or not _OBSTACLE_NAME.match(name):
+        raise ScenarioError(
+            "expected a name of letters, digits, '_' or '-' starting with a letter or '_', "
+            f"got {name!r}",
+            path=("name",),
+        )
+
+
 def _check_yaw(path: str, yaw: float) -> None:
     # One turn either way is plenty; a huge angle is a typo (degrees?) and loses precision.
     if not (math.isfinite(yaw) and abs(yaw) <= 2.0 * math.pi):
@@ -116,12 +126,7 @@ class Obstacle:
     yaw: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not _OBSTACLE_NAME.match(self.name):
-            raise ScenarioError(
-                "expected a name of letters, digits, '_' or '-' starting with a letter or '_', "
-                f"got {self.name!r}",
-                path=("name",),
-            )
+        _check_name(self.name)
         _check_finite("position", self.position, 2)
         _check_extent("position", self.position)
         _check_finite("size", self.size, 3)
@@ -192,12 +197,7 @@ class Wall:
     height: float = 1.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not _OBSTACLE_NAME.match(self.name):
-            raise ScenarioError(
-                "expected a name of letters, digits, '_' or '-' starting with a letter or '_', "
-                f"got {self.name!r}",
-                path=("name",),
-            )
+        _check_name(self.name)
         for key in ("start", "end"):
             _check_finite(key, getattr(self, key), 2)
             _check_extent(key, getattr(self, key))
