@@ -7,15 +7,15 @@ import pytest
 
 from safewalk.behaviour.detour import Detour
 from safewalk.config import RouteConfig
-from safewalk.safety.route import Keepouts
 
-PAIR = Keepouts.disks(np.array([[1.0, -0.4], [1.0, 0.4]]), np.array([0.49, 0.49]))
+PAIR = np.array([[1.0, -0.4], [1.0, 0.4]])
+PAIR_RADII = [0.49, 0.49]
 GOAL = np.array([3.2, 0.0])
 STOPPED = np.zeros(2)
 
 
-def _detour(**overrides) -> Detour:
-    return Detour(RouteConfig(**overrides), GOAL, goal_tolerance=0.1)
+def _detour(radii=PAIR_RADII, **overrides) -> Detour:
+    return Detour(RouteConfig(**overrides), GOAL, goal_tolerance=0.1, box_radii=radii)
 
 
 def test_a_moving_planner_keeps_its_goal_reference():
@@ -43,6 +43,7 @@ def test_a_planner_at_the_goal_is_not_stalled():
 
 
 def _stall(detour: Detour, position, hard=(0, 1), boxes=PAIR):
+    """Call the detour with the planner stopped at ``position`` until it takes over."""
     t = 0.0
     while detour.engaged_s is None:
         out = detour.reference(t, position, STOPPED, boxes, hard)
@@ -108,18 +109,16 @@ def test_without_a_route_round_every_box_the_pushable_ones_are_pushed():
     # the one facing the start is pushable (index 0).
     centres = _ring()
     hard = tuple(range(1, len(centres)))
-    detour = _detour(stall_time_s=0.1, clearance=0.05)
-    _, subgoal = _stall(detour, np.array([0.5, 0.0]), hard,
-                        Keepouts.disks(centres, np.full(len(centres), 0.25)))
+    detour = _detour(radii=[0.25] * len(centres), stall_time_s=0.1, clearance=0.05)
+    _, subgoal = _stall(detour, np.array([0.5, 0.0]), hard, centres)
     assert detour.report().routed_round == hard
     np.testing.assert_allclose(subgoal, GOAL)  # straight through the pushable box
 
 
 def test_no_route_holds_the_plan_and_reports_blocked():
-    detour = _detour(stall_time_s=0.1, clearance=0.05)
+    detour = _detour(radii=[0.25] * 16, stall_time_s=0.1, clearance=0.05)
     position = np.array([0.5, 0.0])
-    ring = Keepouts.disks(_ring(), np.full(16, 0.25))
-    t, out = _stall(detour, position, tuple(range(16)), ring)
+    t, out = _stall(detour, position, tuple(range(16)), _ring())
     np.testing.assert_allclose(out, position)
     report = detour.report()
     assert report.blocked and report.blocked_since_s == pytest.approx(t - 0.005)

@@ -34,7 +34,6 @@ from safewalk.gait.scheduler import KickRequest
 from safewalk.geometry import HeadingFrame
 from safewalk.percepts import BoxView
 from safewalk.safety.planner import PlannerStep, SafetyPlanner
-from safewalk.safety.route import Keepouts
 
 Perceive = Callable[[], BoxView]
 """Perceives the boxes now (each call is one observation, noise included)."""
@@ -207,9 +206,8 @@ class Behaviour:
                 # The primary level is what the filter never relaxes: the boxes not to push.
                 last = self._safety_step
                 primary = last.levels[0] if last is not None else tuple(hard)
-                keepouts = Keepouts.disks(boxes.positions, safety.keepout_radii)
-                detour = self.detour.reference(t, safety.position, safety.velocity, keepouts,
-                                               primary)
+                detour = self.detour.reference(t, safety.position, safety.velocity,
+                                               boxes.positions, primary)
                 if detour is not None:
                     reference = detour
             self._safety_step = safety.step(reference, pelvis, boxes.positions,

@@ -70,14 +70,16 @@ class Detour:
         config: Stall thresholds, replanning rate and route geometry.
         goal: Goal x, y [m].
         goal_tolerance: Distance within which the goal counts as reached [m].
+        box_radii: Each box's keep-out radius, its barrier's zero level √(r_i² + ζ_i) [m].
         walls: The known walls' keep-outs, always hard (default: none).
     """
 
     def __init__(self, config: RouteConfig, goal: NDArray[np.float64], goal_tolerance: float,
-                 walls: Keepouts | None = None) -> None:
+                 box_radii: Sequence[float], walls: Keepouts | None = None) -> None:
         self.config = config
         self.goal = np.asarray(goal, float)[:2]
         self.goal_tolerance = goal_tolerance
+        self.box_radii = np.asarray(box_radii, float)
         self.walls = walls if walls is not None else Keepouts.disks(np.zeros((0, 2)),
                                                                     np.zeros(0))
         self.engaged_s: float | None = None
@@ -97,7 +99,7 @@ class Detour:
         return self._blocked_since is not None
 
     def reference(self, t: float, position: NDArray[np.float64],
-                  velocity: NDArray[np.float64], boxes: Keepouts,
+                  velocity: NDArray[np.float64], centres: NDArray[np.float64],
                   hard: Sequence[int]) -> NDArray[np.float64] | None:
         """The planner's reference this tick, or None to leave it the goal spline.
 
@@ -111,8 +113,8 @@ class Detour:
             t: Time [s].
             position: Planner position φ [m].
             velocity: Planner velocity φ̇ [m/s].
-            boxes: Each perceived box's keep-out, the disk where its barrier is negative
-                (radius √(r_i² + ζ_i)), in box order.
+            centres: Perceived box centres (n, ≥2), in box order [m]; their keep-out disks
+                are built only on the ticks that check or replan (``replan_hz``).
             hard: The boxes never to be pushed (the primary barrier level).
 
         Returns:
@@ -121,20 +123,20 @@ class Detour:
         position = np.asarray(position, float)[:2]
         hard = tuple(sorted(set(hard)))
         if self.engaged_s is None:
-            trigger = self._trigger(t, position, velocity, boxes, hard)
+            trigger = self._trigger(t, position, velocity, centres, hard)
             if trigger is None:
                 return None
             self.engaged_s, self.trigger = t, trigger
             self._next_replan = t
         if t >= self._next_replan:
             self._next_replan = t + 1.0 / self.config.replan_hz
-            self._replan(t, position, boxes, hard)
+            self._replan(t, position, Keepouts.disks(centres, self.box_radii), hard)
         if self._route is None:
             return position
         return self._advance(position)
 
     def _trigger(self, t: float, position: NDArray[np.float64], velocity: NDArray[np.float64],
-                 boxes: Keepouts, hard: tuple[int, ...]) -> str | None:
+                 centres: NDArray[np.float64], hard: tuple[int, ...]) -> str | None:
         """Why the detour takes over now (``"stall"`` or ``"shut"``), or None."""
         if self._stalled(t, position, velocity):
             return "stall"
@@ -142,6 +144,7 @@ class Detour:
             return None
         cfg = self.config
         self._next_replan = t + 1.0 / cfg.replan_hz
+        boxes = Keepouts.disks(centres, self.box_radii)
         route = shortest_route(position, self.goal, boxes.subset(hard) + self.walls,
                                cfg.clearance, cfg.sides)
         if route is None or route.direct:

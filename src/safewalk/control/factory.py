@@ -114,7 +114,7 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
                                  np.array([w.end for w in walls]).reshape(-1, 2),
                                  np.array([b.radius for b in safety.walls]))
         detour = Detour(cfg.route, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
-                        wall_keepouts)
+                        safety.keepout_radii, wall_keepouts)
     behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
                           safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
                           len(obstacles), priority=priority, hard=hard, detour=detour)

@@ -109,6 +109,9 @@ class SafetyPlanner:
         self.radii = [float(r) for r in radii]
         reach = config.extent + config.tracking_margin
         self.margins = [margin_for_extent(r, reach) for r in self.radii]
+        # Radius of each barrier's zero level round its centre, √(r_i² + ζ_i) [m].
+        self.keepout_radii = [math.sqrt(r * r + z)
+                              for r, z in zip(self.radii, self.margins, strict=True)]
         self.filter = FILTERS[config.filter].from_config(config)
         self.velocity_box = velocity_box
         self.fixed_order = tuple(fixed_order)
@@ -116,11 +119,6 @@ class SafetyPlanner:
         self._frame = HeadingFrame.from_yaw(heading)
         self.position = np.zeros(2)
         self.velocity = np.zeros(2)
-
-    @property
-    def keepout_radii(self) -> list[float]:
-        """Radius of each barrier's zero level round its centre, √(r_i² + ζ_i) [m]."""
-        return [math.sqrt(r * r + z) for r, z in zip(self.radii, self.margins, strict=True)]
 
     def reset(self, position: NDArray[np.float64], velocity: NDArray[np.float64]) -> None:
         """Start the planner at the robot's pelvis position and velocity [m, m/s]."""
