@@ -1,6 +1,10 @@
-"""The summary's status line: a fall names the robot–box contacts just before it."""
+"""The summary: the contacts named before a fall; the heading error while pushing."""
 
-from safewalk.runner.summary import status_detail
+import numpy as np
+import pytest
+
+from safewalk.runner.summary import PUSH_SETTLE_S, status_detail, yaw_error_pushing
+from safewalk.world.contacts import ContactEvent
 
 
 def _summary(contacts, boxes=("light",)):
@@ -24,3 +28,21 @@ def test_a_fall_without_contacts_says_so_and_without_boxes_says_nothing():
     assert status_detail("fell", "x", None, 10.0, _summary([event(1.0, 1.1)])).endswith(
         "no robot-box contact in the 2 s before")
     assert status_detail("fell", "x", None, 10.0, _summary([], boxes=())) == "fell at 10.000 s: x"
+
+
+def _event(start, end, phase="navigation"):
+    return ContactEvent("light", "left-foot", start, end, 5.0, 300.0, phase, "swing")
+
+
+def test_yaw_error_while_pushing_spans_the_navigation_contacts_and_the_settling_after():
+    times = np.arange(0.0, 20.0, 0.01)
+    errors = np.where((times >= 5.0) & (times <= 7.0), -0.3, 0.05)  # a yaw excursion at 5–7 s
+    errors[times > 15.0] = 1.0  # after the window: not counted
+    events = [_event(1.0, 1.5, "probing"), _event(4.0, 4.2), _event(6.0, 6.3)]
+    out = yaw_error_pushing(times, errors, events)
+    assert out["window_s"] == [4.0, pytest.approx(6.3 + PUSH_SETTLE_S)]
+    assert out["max_rad"] == pytest.approx(0.3)
+    inside = np.abs(errors[(times >= 4.0) & (times <= 6.3 + PUSH_SETTLE_S)])
+    assert out["rms_rad"] == pytest.approx(float(np.sqrt(np.mean(inside ** 2))))
+    assert out["samples"] == inside.size
+    assert yaw_error_pushing(times, errors, [_event(1.0, 1.5, "probing")]) is None

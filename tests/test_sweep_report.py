@@ -97,3 +97,24 @@ def test_hard_barriers_are_the_heavier_box_the_walls_and_the_boxes_held_hard():
     assert stats["hard_barrier_violation"]["count"] == 2
     assert stats["hard_barrier_violation"]["n"] == 4
     assert stats["primary_cbf_violation"]["count"] == 0
+
+
+def test_yaw_error_while_pushing_is_averaged_over_the_episodes_that_pushed_and_stood():
+    from scipy.stats import t as student_t
+
+    records = []
+    for i, yaw in enumerate([0.10, 0.20, 0.30, 0.40]):
+        r = record(i, "cbf-dob", reached=True)
+        r["yaw_error_pushing"] = {"max_rad": yaw, "rms_rad": yaw / 2}
+        records.append(r)
+    fallen = record(4, "cbf-dob", reached=False, fell=True)
+    fallen["yaw_error_pushing"] = {"max_rad": 3.0, "rms_rad": 1.0}  # the fall, not the push
+    untouched = record(5, "cbf-dob", reached=True)
+    untouched["yaw_error_pushing"] = None
+    yaw = summarize([*records, fallen, untouched])["methods"]["cbf-dob"]["yaw_error_pushing"]
+    assert yaw["max_rad"]["n"] == 4 and yaw["max_rad"]["mean"] == pytest.approx(0.25)
+    half = student_t.ppf(0.975, 3) * 0.1290994449 / 2.0  # s = std([.1, .2, .3, .4], ddof=1)
+    assert yaw["max_rad"]["ci95"] == pytest.approx([0.25 - half, 0.25 + half])
+    assert yaw["rms_rad"]["mean"] == pytest.approx(0.125)
+    alone = summarize([untouched])["methods"]["cbf-dob"]["yaw_error_pushing"]
+    assert alone == {"max_rad": None, "rms_rad": None}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import platform
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -20,6 +21,7 @@ from safewalk.control.record import Composition, TickRecord
 from safewalk.estimation.interaction import InteractionReport, push_decision
 from safewalk.runner.metrics import EpisodeAccount
 from safewalk.scenario import Scenario
+from safewalk.world.contacts import ContactEvent
 from safewalk.world.scene import Scene
 
 DOB_PLANES = ("sagittal", "lateral")
@@ -57,6 +59,8 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "n_steps": len(metrics.step_lengths_x),
         "yaw_error_max_rad": float(yaw_errors.max()),
         "yaw_error_rms_rad": float(np.sqrt(np.mean(yaw_errors ** 2))),
+        "yaw_error_pushing": yaw_error_pushing(account.log["t"], metrics.yaw_errors,
+                                               account.contacts.events),
         "min_h": _finite(metrics.min_h),
         "min_h_probing": _finite(metrics.min_h_probing),
         "min_h_planner": _finite(metrics.min_h_planner),
@@ -150,6 +154,40 @@ def status_detail(status: str, reason: str, fault: dict[str, Any] | None, t: flo
                 f"{summary['goal_error_m']:.3f} m at {t:.2f} s")
     return (f"ran {t:.2f} s without reaching the goal (final error "
             f"{summary['goal_error_m']:.3f} m)")
+
+
+PUSH_SETTLE_S = 1.0
+"""How long after the last robot–box contact of navigation the push window still runs [s]."""
+
+
+def yaw_error_pushing(times: Sequence[float], yaw_errors: Sequence[float],
+                      events: Sequence[ContactEvent]) -> dict[str, Any] | None:
+    """The heading error while the robot pushes: what the paper's DOB is said to shrink.
+
+    The push window runs from the first robot–box contact after probing (contact truth,
+    phase ``navigation``) to ``PUSH_SETTLE_S`` after the last one ends; over the logged
+    samples ψ − ψ_ref inside it, the largest |error| and the RMS.
+
+    Args:
+        times: Log sample times [s].
+        yaw_errors: Wrapped yaw error at each sample [rad].
+        events: The episode's robot–box contact events.
+
+    Returns:
+        ``max_rad``, ``rms_rad``, ``window_s`` ([start, end]) and ``samples``; None when the
+        robot touched no box after probing.
+    """
+    pushes = [e for e in events if e.phase == "navigation"]
+    if not pushes:
+        return None
+    start = min(e.start_s for e in pushes)
+    end = max(e.end_s for e in pushes) + PUSH_SETTLE_S
+    t = np.asarray(times, float)
+    inside = np.abs(np.asarray(yaw_errors, float)[(t >= start) & (t <= end)])
+    if inside.size == 0:
+        return None
+    return {"max_rad": float(inside.max()), "rms_rad": float(np.sqrt(np.mean(inside ** 2))),
+            "window_s": [round(start, 3), round(end, 3)], "samples": int(inside.size)}
 
 
 FALL_CONTACT_WINDOW_S = 2.0

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from safewalk.experiments.sweep.records import EPISODES_FILE, read_records
 from safewalk.geometry import GRAVITY
@@ -93,6 +94,18 @@ def _rate(flags: Sequence[bool]) -> dict[str, Any] | None:
     return {"count": count, "n": len(flags), "rate": count / len(flags), "ci95": [low, high]}
 
 
+def _mean(values: Sequence[float]) -> dict[str, Any] | None:
+    """Mean, count and 95 % Student-t interval of the mean of a sample; None when empty."""
+    if not values:
+        return None
+    mean = statistics.fmean(values)
+    if len(values) < 2:
+        return {"mean": mean, "n": 1, "ci95": [mean, mean]}
+    half = float(stats.t.ppf(0.975, len(values) - 1)) * statistics.stdev(values) / math.sqrt(
+        len(values))
+    return {"mean": mean, "n": len(values), "ci95": [mean - half, mean + half]}
+
+
 def _hard_names(record: Mapping[str, Any]) -> list[str]:
     """The barriers a record must never break: the heavier box, the walls, the boxes held hard.
 
@@ -110,6 +123,7 @@ def _hard_names(record: Mapping[str, Any]) -> list[str]:
 
 def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     violations, orders, times, touched, hard = [], [], [], [], []
+    yaw_max, yaw_rms = [], []
     for r in records:
         heavier = r["params"]["heavier"]
         min_h = r.get("min_h") or {}
@@ -127,6 +141,10 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         if heavier is not None and "contacts" in r:
             touched.append(any(e["box"] == heavier and e["phase"] == "navigation"
                                for e in r["contacts"]))
+        pushing = r.get("yaw_error_pushing")
+        if pushing is not None and not r.get("fell"):
+            yaw_max.append(pushing["max_rad"])
+            yaw_rms.append(pushing["rms_rad"])
     pushable = [r for r in records if (_value(r, SLIDE_FORCE) or math.inf) <= PUSHABLE_FORCE_N]
     return {
         "episodes": len(records),
@@ -138,6 +156,7 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "mass_order_accuracy": _rate(orders),
         "median_time_to_goal_s": statistics.median(times) if times else None,
         "heavier_touched_after_probing": _rate(touched),
+        "yaw_error_pushing": {"max_rad": _mean(yaw_max), "rms_rad": _mean(yaw_rms)},
         "pushable": {"max_slide_force_n": PUSHABLE_FORCE_N,
                      "success": _rate([bool(r.get("reached_goal")) for r in pushable]),
                      "fall": _rate([bool(r.get("fell")) for r in pushable])},
@@ -184,11 +203,13 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         ``hard_barrier_violation`` (min h < 0 for the heavier box, a wall or a box held hard),
         ``mass_order_accuracy`` (first of ``priority`` is the heavier box),
         ``median_time_to_goal_s`` of the successes, ``heavier_touched_after_probing`` (a
-        robot–box contact on the heavier box after probing, from the contact truth), and
-        ``pushable``: success and fall over the draws whose lighter box slides at
-        ≤ ``PUSHABLE_FORCE_N``), ``bins`` (success per method over ``mass_ratio``,
-        ``mean_friction`` and ``lighter_slide_force_n`` bins) and ``fall_bins`` (falls over
-        the slide-force bins).
+        robot–box contact on the heavier box after probing, from the contact truth),
+        ``yaw_error_pushing`` (the mean over the episodes that touched a box after probing and
+        did not fall of their largest and RMS heading error in the push window, with a 95 %
+        Student-t interval), and ``pushable``: success and fall over the draws whose
+        lighter box slides at ≤ ``PUSHABLE_FORCE_N``), ``bins`` (success per method over
+        ``mass_ratio``, ``mean_friction`` and ``lighter_slide_force_n`` bins) and
+        ``fall_bins`` (falls over the slide-force bins).
     """
     ordered = sorted(records, key=lambda r: (r["episode"], r["method"]))
     methods = sorted({r["method"] for r in ordered})
@@ -207,6 +228,13 @@ def _percent(rate: Mapping[str, Any] | None) -> str:
     low, high = rate["ci95"]
     return (f"{100 * rate['rate']:.1f} % ({rate['count']}/{rate['n']}; "
             f"{100 * low:.1f}–{100 * high:.1f})")
+
+
+def _mean_text(mean: Mapping[str, Any] | None) -> str:
+    if mean is None:
+        return "n/a"
+    low, high = mean["ci95"]
+    return f"{mean['mean']:.3f} ({low:.3f}–{high:.3f})"
 
 
 _PLOTS = {
@@ -237,6 +265,14 @@ def _markdown(report: Mapping[str, Any]) -> str:
     lines += ["", "Statuses: " + "; ".join(
         f"{m}: " + ", ".join(f"{k} {v}" for k, v in s["statuses"].items())
         for m, s in report["methods"].items()), ""]
+    lines += ["## Heading error while pushing (episodes that pushed and stayed up)", "",
+              "| method | pushed | mean max |ψ − ψ_ref| [rad] | mean RMS [rad] |",
+              "|---|---|---|---|"]
+    for method, s in report["methods"].items():
+        yaw = s["yaw_error_pushing"]
+        lines.append(f"| {method} | {yaw['max_rad']['n'] if yaw['max_rad'] else 0} "
+                     f"| {_mean_text(yaw['max_rad'])} | {_mean_text(yaw['rms_rad'])} |")
+    lines.append("")
     lines += [f"## Draws whose lighter box slides at ≤ {PUSHABLE_FORCE_N:g} N (μ m g)", "",
               "| method | success | fall |", "|---|---|---|"]
     for method, s in report["methods"].items():
