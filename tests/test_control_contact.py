@@ -59,6 +59,17 @@ def test_forward_cap_is_a_one_sided_position_law_on_the_foot_lanes():
         np.array([0.5, 0.0])) == math.inf
 
 
+def test_a_pushable_box_ahead_caps_the_plan_at_the_push_speed_the_primary_stops_it():
+    # Left lane ended by box 0 (the primary), right lane by box 1 (pushable), same distance.
+    both = [(1.0, W / 2), (1.0, -W / 2)]
+    inside = np.array([0.8, 0.0])  # both lanes 8 cm into the grown footprints
+    pushable_only = stage([(1.0, -W / 2)], order=(), forces=(10.0,), push_speed=0.12)
+    assert pushable_only.forward_cap(inside) == pytest.approx(0.12)
+    assert pushable_only.forward_cap(np.array([0.3, 0.0])) == pytest.approx(0.42)  # far: law
+    assert stage(both, order=(0, 1), push_speed=0.12).forward_cap(inside) == 0.0
+    assert stage([(1.0, -W / 2)], order=(), forces=(10.0,)).forward_cap(inside) == 0.0
+
+
 def test_a_poke_is_asked_of_the_blocked_lanes_leg_once_per_interval():
     contact = stage([(5.0, 5.0), (1.0, -W / 2)])  # box 1 on the right lane, pushable
     com = np.array([0.72, 0.0, 0.9])

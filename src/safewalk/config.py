@@ -100,7 +100,7 @@ _NAVIGATION_RANGES = {
     "lateral_speed_max": positive(3.0, "m/s"), "backward_speed_max": positive(3.0, "m/s"),
     # The reference may run far ahead of the robot (the walk scenarios use 100 m/s, so that
     # speed_max alone sets the pace).
-    "ref_speed": positive(1e3, "m/s"), "yaw_rate_max": positive(10.0, "rad/s"),
+    "ref_speed": positive(1e3, "m/s"),
     "accel_max": positive(20.0, "m/s²"), "goal_tolerance": positive(10.0, "m"),
 }
 _RATES_RANGES = {"pd_hz": positive(1e5, "Hz"), "planner_hz": positive(1e5, "Hz")}
@@ -128,8 +128,8 @@ _FOOTHOLD_RANGES = {
     "stop_depth": Range(-0.5, 0.5, "m"), "push_force_gain": Range(0.0, 10.0),
     "contact_tolerance": Range(0.0, 0.5, "m"), "poke_trigger": Range(0.0, 1.0, "m"),
     "poke_interval_steps": Range(0, 100, "steps"), "min_overlap": Range(-0.5, 0.5, "m"),
-    "slow_horizon": Range(0.0, 5.0, "m"),
-    "slow_gain": Range(0.0, 100.0, "1/s"),
+    "slow_horizon": Range(0.0, 5.0, "m"), "slow_gain": Range(0.0, 100.0, "1/s"),
+    "push_speed": Range(0.0, 2.0, "m/s"),
 }
 _ROUTE_RANGES = {
     "stall_speed": Range(0.0, 1.0, "m/s"), "stall_time_s": Range(0.0, 60.0, "s"),
@@ -274,7 +274,6 @@ class NavigationConfig:
             (measured: a 0.42 m/s retreat from inside a box's margin after probing threw the
             robot over).
         ref_speed: Nominal speed of the spline reference [m/s].
-        yaw_rate_max: Limit on the heading reference rate [rad/s].
         accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
             or a push of the reference) ramps instead of jumping.
         goal_tolerance: Distance at which the goal counts as reached [m].
@@ -285,7 +284,6 @@ class NavigationConfig:
     lateral_speed_max: float = 0.2
     backward_speed_max: float = 0.2
     ref_speed: float = 0.3
-    yaw_rate_max: float = 0.4
     accel_max: float = 0.3
     goal_tolerance: float = 0.10
 
@@ -332,6 +330,8 @@ class FootholdConfig:
         slow_gain: The cap's gain k in v ≤ k (d + stop_depth), d the lane's clear path [1/s].
         stop_depth: How far into a box's grown footprint the lanes may reach before the plan
             stops [m]; > 0 lets the walking feet push, 0 leaves the push to the pokes.
+        push_speed: Where the box ending a lane may be pushed, the cap never falls below this:
+            the walking feet push it at this speed along the heading [m/s]; 0: no floor.
         min_overlap: A foot lane counts as blocked by a box only when the foot would overlap
             the box's face by this much; a lighter brush of its side is left to the gait [m].
         push_pokes: Push a box the plan has stopped at (any but the first in the barrier
@@ -357,6 +357,7 @@ class FootholdConfig:
     slow_horizon: float = 0.6
     slow_gain: float = 1.0
     stop_depth: float = 0.0
+    push_speed: float = 0.0
     min_overlap: float = 0.04
     push_pokes: bool = True
     poke_trigger: float = 0.05

@@ -101,18 +101,24 @@ class BoxContact:
         footprint, a lane counting only when its foot would overlap the box's face by at least
         ``min_overlap`` (negative once inside): a one-sided position law on the plan. The plan
         stops where the feet would land ``stop_depth`` into a box's footprint and goes on as a
-        pushed box gives way; the pelvis follows the plan's position (the planner's tracking
-        term), which also draws it back if the gait creeps on. inf with no box within
-        ``slow_horizon``.
+        pushed box gives way; a lane ended by a box that may be pushed is capped at no less
+        than ``push_speed`` (the feet push it at that speed). The pelvis follows the plan's
+        position (the planner's tracking term), which also draws it back if the gait creeps
+        on. inf with no box within ``slow_horizon``.
         """
         if not self._lanes:
             return math.inf
         cfg = self.config
-        left, right = self._lane_free(float(position[0]), float(position[1]))
-        free = min(left[0], right[0])
-        if free >= cfg.slow_horizon:
-            return math.inf
-        return max(cfg.slow_gain * (free + cfg.stop_depth), 0.0)
+        pushable = self.pushable()
+        cap = math.inf
+        for free, box in self._lane_free(float(position[0]), float(position[1])):
+            if free >= cfg.slow_horizon:
+                continue
+            lane = max(cfg.slow_gain * (free + cfg.stop_depth), 0.0)
+            if box >= 0 and pushable[box]:
+                lane = max(lane, cfg.push_speed)
+            cap = min(cap, lane)
+        return cap
 
     def poke(self, command: VelocityCommand, com: NDArray[np.float64],
              step_count: int) -> VelocityCommand:
