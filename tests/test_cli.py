@@ -401,3 +401,9 @@ def test_synopsis_lists_every_command_with_its_real_options(where):
     wrong = [entry for command, entry in entries.items()
              if documented_usage(entry) != usage_of(parser_of(command))]
     assert wrong == []
+
+
+def test_sweep_methods_given_twice_are_both_run():
+    args = build_parser().parse_args(["sweep", "paper", "--n", "2", "--out", "x", "--method",
+                                      "cbf", "--method", "cbf-dob", "baseline"])
+    assert args.method == ["cbf", "cbf-dob", "baseline"]

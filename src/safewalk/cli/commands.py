@@ -363,7 +363,9 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--n", type=positive_int, required=True, metavar="N",
                         help="number of randomised episodes (draws)")
-    parser.add_argument("--method", nargs="+", choices=METHOD_NAMES, required=True, metavar="M",
+    # "extend": --method cbf --method cbf-dob runs both, as --method cbf cbf-dob does.
+    parser.add_argument("--method", nargs="+", action="extend", choices=METHOD_NAMES,
+                        required=True, metavar="M",
                         help=f"control methods, each run on every draw: {', '.join(METHOD_NAMES)}")
     parser.add_argument("--out", metavar="DIR", required=True, help="output directory")
     parser.add_argument("--workers", type=positive_int, default=None, metavar="W",
