@@ -47,7 +47,7 @@ def test_the_primary_is_never_pushable():
 def test_forward_cap_is_a_one_sided_position_law_on_the_foot_lanes():
     # A box centred on the left foot lane (y = W/2): its grown near face along the lane is at
     # x = 1 − 0.15 − 0.10 − 0.03 = 0.72.
-    contact = stage([(1.0, W / 2)], order=(), forces=(10.0,))
+    contact = stage([(1.0, W / 2)], order=(), forces=(10.0,), push_speed=0.0)
     cfg = contact.config
     assert contact.forward_cap(np.array([-1.0, 0.0])) == math.inf  # beyond the horizon
     caps = [contact.forward_cap(np.array([x, 0.0])) for x in (0.3, 0.5, 0.7, 0.72, 0.8)]
@@ -67,7 +67,8 @@ def test_a_pushable_box_ahead_caps_the_plan_at_the_push_speed_the_primary_stops_
     assert pushable_only.forward_cap(inside) == pytest.approx(0.12)
     assert pushable_only.forward_cap(np.array([0.3, 0.0])) == pytest.approx(0.42)  # far: law
     assert stage(both, order=(0, 1), push_speed=0.12).forward_cap(inside) == 0.0
-    assert stage([(1.0, -W / 2)], order=(), forces=(10.0,)).forward_cap(inside) == 0.0
+    assert stage([(1.0, -W / 2)], order=(), forces=(10.0,), push_speed=0.0).forward_cap(
+        inside) == 0.0
 
 
 def test_a_poke_is_asked_of_the_blocked_lanes_leg_once_per_interval():

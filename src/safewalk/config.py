@@ -316,12 +316,13 @@ class RatesConfig:
 
 @dataclass(frozen=True)
 class FootholdConfig:
-    """Contact-aware stepping near the boxes (``safewalk.gait.footholds``); off by default.
+    """Contact-aware stepping near the boxes (``safewalk.gait.footholds``).
 
     Only for the methods that perceive the boxes (``cbf``, ``cbf-dob``), after probing (the
-    probe's kicks and its steps are left alone). Off by default: on the paper's draws it turns
-    most falls at the boxes into safe stops in front of them (``timeout``), but it pushes too
-    slowly, so the built-in paper scenario stops short of its goal too (README, Limits).
+    probe's kicks and its steps are left alone). On by default as a speed cap: the plan slows
+    before the feet meet a box, stops at one it may not push and pushes the others at
+    ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob`` fell in 4 of 20
+    without it, in none with it). The pokes stop falls too but push too slowly: off.
 
     Attributes:
         enabled: Turn the stage on.
@@ -353,13 +354,13 @@ class FootholdConfig:
         clearance: Gap a foot keeps from a box in the grown footprints [m].
     """
 
-    enabled: bool = False
+    enabled: bool = True
     slow_horizon: float = 0.6
     slow_gain: float = 1.0
     stop_depth: float = 0.0
-    push_speed: float = 0.0
+    push_speed: float = 0.15
     min_overlap: float = 0.04
-    push_pokes: bool = True
+    push_pokes: bool = False
     poke_trigger: float = 0.05
     poke_interval_steps: int = 2
     push_depth: float = 0.06

@@ -1,14 +1,15 @@
-"""Contact-aware stepping near the boxes: a stage of the walking controller (off by default).
+"""Contact-aware stepping near the boxes: a stage of the walking controller (on by default).
 
 After probing, every control tick, on the boxes as perceived (``safewalk.gait.footholds`` has
 the geometry; ``FootholdConfig`` the parameters and what was measured):
 
 * **speed cap** — the safety planner's speed along the heading is capped by the clear path
   ahead of the planned foot lanes (:meth:`BoxContact.forward_cap`), so the plan stops where the
-  feet would meet a box face-on instead of walking the swing foot into it;
-* **pokes** — a box the plan has stopped at, if it may be pushed (any but the first in the
-  barrier order, the heaviest by the estimates), is pushed with the probe's kick by the foot
-  in its lane (:meth:`BoxContact.poke`);
+  feet would meet a box face-on instead of walking the swing foot into it, or, where the box
+  may be pushed, walks on into it no faster than ``push_speed``;
+* **pokes** (off by default) — a box the plan has stopped at, if it may be pushed (any but the
+  first in the barrier order, the heaviest by the estimates), is pushed with the probe's kick
+  by the foot in its lane (:meth:`BoxContact.poke`);
 * **push model** — while the swing foot touches a pushable box, its slide force μ m̂ g enters
   the H-LIP's pre-impact prediction (:meth:`BoxContact.push_acceleration`);
 * **landing clip** (an ablation, measured harmful) — landing points moved out of the boxes'
