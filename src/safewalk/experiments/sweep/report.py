@@ -266,7 +266,7 @@ def _markdown(report: Mapping[str, Any]) -> str:
         f"{m}: " + ", ".join(f"{k} {v}" for k, v in s["statuses"].items())
         for m, s in report["methods"].items()), ""]
     lines += ["## Heading error while pushing (episodes that pushed and stayed up)", "",
-              "| method | pushed | mean max |ψ − ψ_ref| [rad] | mean RMS [rad] |",
+              "| method | pushed | mean of the largest heading error [rad] | mean RMS [rad] |",
               "|---|---|---|---|"]
     for method, s in report["methods"].items():
         yaw = s["yaw_error_pushing"]
