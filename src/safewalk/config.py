@@ -322,7 +322,7 @@ class FootholdConfig:
     probe's kicks and its steps are left alone). On by default as a speed cap: the plan slows
     before the feet meet a box, stops at one it may not push and pushes the others at
     ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob`` fell in 4 of 20
-    without it, in none with it). The pokes stop falls too but push too slowly: off.
+    without it, in 1 with it). The pokes stop falls too but push too slowly: off.
 
     Attributes:
         enabled: Turn the stage on.

@@ -110,11 +110,14 @@ class BoxContact:
         if not self._lanes:
             return math.inf
         cfg = self.config
+        near = [(free, box) for free, box in self._lane_free(float(position[0]),
+                                                             float(position[1]))
+                if free < cfg.slow_horizon]
+        if not near:
+            return math.inf
         pushable = self.pushable()
         cap = math.inf
-        for free, box in self._lane_free(float(position[0]), float(position[1])):
-            if free >= cfg.slow_horizon:
-                continue
+        for free, box in near:
             lane = max(cfg.slow_gain * (free + cfg.stop_depth), 0.0)
             if box >= 0 and pushable[box]:
                 lane = max(lane, cfg.push_speed)
