@@ -330,7 +330,7 @@ class FootholdConfig:
             distance of a box ahead of the planned foot lanes [m]; 0 turns the cap off.
         slow_gain: The cap's gain k in v ≤ k (d + stop_depth), d the lane's clear path [1/s].
         stop_depth: How far into a box's grown footprint the lanes may reach before the plan
-            stops [m]; > 0 lets the walking feet push, 0 leaves the push to the pokes.
+            stops [m]; 0 stops it at the face (a box that may be pushed: ``push_speed``).
         push_speed: Where the box ending a lane may be pushed, the cap never falls below this:
             the walking feet push it at this speed along the heading [m/s]; 0: no floor.
         min_overlap: A foot lane counts as blocked by a box only when the foot would overlap

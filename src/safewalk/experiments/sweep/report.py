@@ -101,9 +101,8 @@ def _mean(values: Sequence[float]) -> dict[str, Any] | None:
     mean = statistics.fmean(values)
     if len(values) < 2:
         return {"mean": mean, "n": 1, "ci95": [mean, mean]}
-    half = float(stats.t.ppf(0.975, len(values) - 1)) * statistics.stdev(values) / math.sqrt(
-        len(values))
-    return {"mean": mean, "n": len(values), "ci95": [mean - half, mean + half]}
+    low, high = stats.t.interval(0.95, len(values) - 1, loc=mean, scale=stats.sem(values))
+    return {"mean": mean, "n": len(values), "ci95": [float(low), float(high)]}
 
 
 def _hard_names(record: Mapping[str, Any]) -> list[str]:
