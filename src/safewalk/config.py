@@ -136,7 +136,8 @@ _ROUTE_RANGES = {
     "replan_hz": positive(100.0, "Hz"), "clearance": Range(0.0, 2.0, "m"),
     "sides": Range(3, 64), "hysteresis": Range(0.0, 10.0, "m"),
 }
-_DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10)}
+_DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10),
+               "contact_reach": Range(0.0, 5.0, "m")}
 
 
 SteppingGain = Literal["lqr", "deadbeat"]
@@ -595,6 +596,8 @@ class DobConfig:
             a box, count as a matched disturbance, as for a DOB on the plant input). Measured
             on ``paper``: with ``"commanded"`` the paper's DOB walked the robot into a box
             (falls in 10 of 10 runs, 8 of them before probing), hence the default.
+        contact_reach: With the box-contact stage the correction acts only near a box (pelvis
+            within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (paper).
     """
 
     kind: DobKind = "state"
@@ -602,18 +605,15 @@ class DobConfig:
     order: int = 2
     hold: DobHold = "velocity"
     step_input: DobStepInput = "measured"
+    contact_reach: float = 0.3
 
     def __post_init__(self) -> None:
-        if self.kind not in DOB_KINDS:
-            raise ValueError(f"controller.dob.kind must be one of "
-                             f"{', '.join(repr(k) for k in DOB_KINDS)}, got {self.kind!r}")
-        if self.hold not in DOB_HOLDS:
-            raise ValueError(f"controller.dob.hold must be one of "
-                             f"{', '.join(repr(h) for h in DOB_HOLDS)}, got {self.hold!r}")
-        if self.step_input not in DOB_STEP_INPUTS:
-            raise ValueError(f"controller.dob.step_input must be one of "
-                             f"{', '.join(repr(i) for i in DOB_STEP_INPUTS)}, "
-                             f"got {self.step_input!r}")
+        for key, allowed in (("kind", DOB_KINDS), ("hold", DOB_HOLDS),
+                             ("step_input", DOB_STEP_INPUTS)):
+            if getattr(self, key) not in allowed:
+                raise ValueError(f"controller.dob.{key} must be one of "
+                                 f"{', '.join(repr(k) for k in allowed)}, "
+                                 f"got {getattr(self, key)!r}")
         if isinstance(self.order, bool) or not isinstance(self.order, int):
             raise ValueError(f"controller.dob.order must be an integer, got {self.order!r}")
         _check_ranges("dob", self, _DOB_RANGES)

@@ -84,6 +84,15 @@ class BoxContact:
         order = list(self._priority()) if self._priority is not None else [0]
         return [not order or i != order[0] for i in range(len(self.footprints))]
 
+    def distance(self, point: NDArray[np.float64]) -> float:
+        """How far ``point`` (world, ≥ 2) is from the nearest box's grown footprint [m].
+
+        The larger of the distances along the footprint's two axes (the L∞ distance to the
+        rectangle), negative inside; inf without boxes.
+        """
+        x, y = float(point[0]), float(point[1])
+        return min((-inside_depth(x, y, f) for f in self.footprints), default=math.inf)
+
     def _lane_free(self, x: float, y: float) -> tuple[tuple[float, int], tuple[float, int]]:
         """Clear path and blocking box of the left and right foot lanes of a pelvis at x, y."""
         out = []

@@ -20,7 +20,7 @@ from safewalk.estimation.interaction import InteractionSensing
 from safewalk.estimation.online import OnlineEstimator
 from safewalk.gait.footholds import FootholdGuard
 from safewalk.gait.scheduler import GaitScheduler
-from safewalk.gait.stepping import SteppingLaw
+from safewalk.gait.stepping import CorrectionGate, SteppingLaw
 from safewalk.geometry import HeadingFrame
 from safewalk.methods import MethodSpec
 from safewalk.robots.servos import PdServos
@@ -64,7 +64,11 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     walls = scenario.walls
     use_safety = method.safety and bool(obstacles or walls)
 
-    stepping = SteppingLaw(cfg.hlip, cfg.dob if method.dob else None)
+    # The observers' correction only at the boxes needs the box-contact stage's footprints.
+    gate = (CorrectionGate(cfg.dob.contact_reach)
+            if method.dob and use_safety and cfg.footholds.enabled and cfg.dob.contact_reach > 0
+            else None)
+    stepping = SteppingLaw(cfg.hlip, cfg.dob if method.dob else None, gate)
     gait = GaitScheduler(stepping.model, cfg.hlip.step_width, cfg.hlip.z0, cfg.swing,
                          scene.floor_height, robot.foot_radius)
     wbc = WholeBodyController(robot, cfg.task, cfg.gains, frame, cfg.hlip.z0,

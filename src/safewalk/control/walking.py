@@ -16,7 +16,7 @@ values handed on are checked finite (``safewalk.faults``):
       → behaviour: probing / goal / safety planner → velocity command        [navigation]
       → interaction sensing (while probing)
       → box contact (optional, after probing): the plan's speed cap ahead of the feet,
-        push pokes, the push in the H-LIP (BoxContact)
+        push pokes, the push in the H-LIP, the observers' gate (BoxContact, CorrectionGate)
       → stepping law: step of the current swing (SteppingLaw.plan)            [gait]
       → swing reference (GaitScheduler) → whole-body controller → joint targets  [wbc]
       → TickRecord
@@ -27,6 +27,7 @@ COM reference.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import mujoco
@@ -234,6 +235,11 @@ class WalkingController:
         self._command = command
         x_pre = stepping.preimpact(frame, robot.com, robot.com_velocity, pivot, state.step_time,
                                    accel)
+        gate = stepping.gate
+        if gate is not None:
+            # Closed while probing (no box-contact stage yet): the probe measures its own push.
+            gate.update(robot.time, box_contact.distance(robot.pelvis_xy)
+                        if box_contact is not None else math.inf)
         step = stepping.plan(x_pre, command.velocity, swing)
         require_finite("gait", "step lengths [m]", (step.x, step.y))
         if box_contact is not None and box_contact.config.clip_landing:

@@ -11,10 +11,14 @@ without). At each touchdown the observers are updated with the state then measur
 step that led to it, and a per-step speed gain g adapts the orbit velocity (1 + g) v_d to the
 realised speed: with the stance toe passive the real pivot is not where the H-LIP puts it,
 which biases the realised speed like a wrong gain (``docs/design.md`` §5.12).
+
+With a :class:`CorrectionGate` the observers' correction acts only while the robot is at a box
+(the interaction it is for), as the change since the contact began (``docs/design.md`` §5.15).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -70,6 +74,71 @@ class StepPlan(NamedTuple):
     blocked_by: int = -1
 
 
+class CorrectionGate:
+    """The observers' correction only while the robot is at a box, less what it held before.
+
+    Walking free, an observer's estimate holds the H-LIP's model error (the passive toe's
+    pivot shift), which the speed gain already corrects; the two then fight and the robot
+    walks slower. The gate applies
+
+        d_applied = w (d − d₀),
+
+    d the observers' correction, d₀ its value when the gate last opened (it tracks d while
+    closed), w ∈ [0, 1] ramping at 1/``ramp_s`` towards 1 while the pelvis is within ``reach``
+    of a box (or was, within ``hold_s``) and towards 0 otherwise: the interaction's part of
+    the estimate, switched in and out without a jump of the step.
+
+    Args:
+        reach: Distance from the pelvis to a box's footprint within which the robot is at
+            the box [m], > 0.
+        ramp_s: Time for w to go from 0 to 1 or back [s], > 0.
+        hold_s: How long the gate stays open after the robot left the box [s], ≥ 0.
+
+    Attributes:
+        weight: The gate's w [-].
+    """
+
+    def __init__(self, reach: float, ramp_s: float = 0.5, hold_s: float = 1.0) -> None:
+        if not (reach > 0.0 and ramp_s > 0.0 and hold_s >= 0.0):
+            raise ValueError(f"CorrectionGate needs reach > 0, ramp_s > 0 and hold_s >= 0, "
+                             f"got {reach!r}, {ramp_s!r}, {hold_s!r}")
+        self.reach = reach
+        self.ramp_s = ramp_s
+        self.hold_s = hold_s
+        self.weight = 0.0
+        self._baseline = np.zeros(2)
+        self._engaged_time = -math.inf  # when the robot was last at a box [s]
+        self._time: float | None = None
+
+    def reset(self) -> None:
+        """Closed, no baseline, never at a box."""
+        self.weight = 0.0
+        self._baseline[:] = 0.0
+        self._engaged_time = -math.inf
+        self._time = None
+
+    def update(self, t: float, distance: float) -> None:
+        """Advance w to time ``t`` [s], the pelvis ``distance`` [m] from the nearest box."""
+        if distance <= self.reach:
+            self._engaged_time = t
+        dt = 0.0 if self._time is None else max(t - self._time, 0.0)
+        self._time = t
+        rate = dt / self.ramp_s
+        if t - self._engaged_time <= self.hold_s:
+            self.weight = min(self.weight + rate, 1.0)
+        else:
+            self.weight = max(self.weight - rate, 0.0)
+
+    def apply(self, correction: NDArray[np.float64]) -> tuple[float, float]:
+        """W (d − d₀) for the observers' correction d (sagittal, lateral) [m]."""
+        if self.weight == 0.0:
+            self._baseline[:] = correction
+            return (0.0, 0.0)
+        w = self.weight
+        return (w * float(correction[0] - self._baseline[0]),
+                w * float(correction[1] - self._baseline[1]))
+
+
 class SteppingLaw:
     """H-LIP stepping with an LQR or deadbeat gain, optional observers and an adapted speed gain.
 
@@ -77,16 +146,20 @@ class SteppingLaw:
         config: H-LIP parameters, step limits and speed-gain adaptation.
         dob: Observer parameters to run one observer per plane with, or None for none (only
             the ``cbf-dob`` method passes one; ``kind = "off"`` also means none).
+        gate: Apply the observers' correction only through this gate (the controller feeds it
+            the pelvis's distance to the boxes); None: always, as the paper does.
 
     Attributes:
         model: The H-LIP of the gait.
         gain: The stepping gain K [1, s] that ``config.stepping_gain`` asks for.
         observers: (sagittal, lateral) observers, or None.
+        gate: The correction's gate, or None.
         dob: The observers' configuration, or None without observers.
         speed_gain: Adapted speed gain g per plane (sagittal, lateral) [-].
     """
 
-    def __init__(self, config: HlipConfig, dob: DobConfig | None = None) -> None:
+    def __init__(self, config: HlipConfig, dob: DobConfig | None = None,
+                 gate: CorrectionGate | None = None) -> None:
         self.config = config
         self.model = HlipModel(config.z0, config.t_ssp, config.t_dsp)
         if config.stepping_gain == "deadbeat":
@@ -99,6 +172,7 @@ class SteppingLaw:
         if self.dob is not None:
             self.observers = (make_observer(self.dob, self.model, self.gain),
                               make_observer(self.dob, self.model, self.gain))
+        self.gate = gate if self.observers is not None else None
         # Orbits are linear in (velocity, width): tabulate the unit responses once instead of
         # solving the 2x2 fixed-point systems every tick (as Python floats: scalar math on
         # 2-vectors is faster than numpy's per-call overhead).
@@ -126,6 +200,8 @@ class SteppingLaw:
                 observer.reset()
         self.speed_gain = np.zeros(2)
         self._correction[:] = 0.0
+        if self.gate is not None:
+            self.gate.reset()
         self._observed_step[:] = 0.0
         self._command[:] = 0.0
 
@@ -166,7 +242,9 @@ class SteppingLaw:
         The orbit velocity is the command scaled by the speed gain, (1 + g) v_d. With
         observers, their correction for the predicted pre-impact state is added before the
         limits, so the step-length limits hold whatever they estimate; it is previewed every
-        tick and committed at touchdown with the state then measured.
+        tick and committed at touchdown with the state then measured. With a ``gate`` only its
+        share of the correction is added (:class:`CorrectionGate`); ``correction`` in the plan
+        is what was added.
 
         The lateral observer sees the raw heading-frame lateral state and step, signs
         alternating with the stance: the step-to-step relation x_{k+1} = A x_k + B u_k holds
@@ -204,6 +282,8 @@ class SteppingLaw:
             last, correction = self._observed_step, self._correction
             correction[0] = observers[0].preview(x_pre[0:2], float(last[0]))
             correction[1] = observers[1].preview(x_pre[2:4], float(last[1]))
+            if self.gate is not None:
+                correction[0], correction[1] = self.gate.apply(correction)
             step_x += float(correction[0])
             step_y += float(correction[1])
         step_x = min(max(step_x, -hc.step_x_max), hc.step_x_max)
