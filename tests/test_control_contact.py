@@ -34,7 +34,7 @@ def stage(boxes_xy, order=(0, 1), forces=(None, 30.0), **config):
     contact = BoxContact(guard, HeadingFrame.from_yaw(0.0), W, 31.0, (0.15, 0.12),
                          lambda: order, Sensing(list(forces)))
     n = len(boxes_xy)
-    positions = np.array([[x, y, 0.15] for x, y in boxes_xy])
+    positions = np.array([[x, y, 0.15] for x, y in boxes_xy]).reshape(n, 3)
     contact.perceive(BoxView(positions, np.zeros((n, 3)), np.full(n, 0.15),
                              np.full((n, 2), 0.15), np.zeros(n)))
     return contact
@@ -69,6 +69,16 @@ def test_a_pushable_box_ahead_caps_the_plan_at_the_push_speed_the_primary_stops_
     assert stage(both, order=(0, 1), push_speed=0.12).forward_cap(inside) == 0.0
     assert stage([(1.0, -W / 2)], order=(), forces=(10.0,), push_speed=0.0).forward_cap(
         inside) == 0.0
+
+
+def test_distance_is_to_the_nearest_grown_footprint_negative_inside():
+    # From a point in front of box 0's grown footprint, and from its centre (inside).
+    contact = stage([(1.0, W / 2), (5.0, 5.0)])
+    grown = contact.footprints[0]
+    assert contact.distance(np.array([grown.cx - grown.hx - 0.2, grown.cy])) == pytest.approx(0.2)
+    assert contact.distance(np.array([grown.cx, grown.cy])) == pytest.approx(
+        -min(grown.hx, grown.hy))
+    assert stage([]).distance(np.array([0.0, 0.0])) == math.inf
 
 
 def test_a_poke_is_asked_of_the_blocked_lanes_leg_once_per_interval():

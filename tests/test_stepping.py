@@ -10,7 +10,7 @@ from safewalk.biped import LEFT, RIGHT
 from safewalk.config import ControllerConfig, DobConfig, HlipConfig
 from safewalk.gait.dob import StateDob, VelocityDob
 from safewalk.gait.hlip import deadbeat_gain, lip_flow, lqr_gain, p1_orbit, p2_orbit
-from safewalk.gait.stepping import Preimpact, SteppingLaw
+from safewalk.gait.stepping import CorrectionGate, Preimpact, SteppingLaw
 from safewalk.geometry import HeadingFrame
 from safewalk.runner import Episode, run_episode
 from safewalk.scenario import ScenarioError, load_scenario
@@ -157,6 +157,47 @@ def test_only_a_given_observer_config_builds_observers():
 def test_a_fresh_observer_changes_nothing(x_pre, vel_x, vel_y, swing):
     assert plan(make_law(dob=DobConfig()), x_pre, vel_x, vel_y, swing) == plan(
         make_law(), x_pre, vel_x, vel_y, swing)
+
+
+def test_the_gate_passes_only_the_change_since_the_robot_came_to_a_box():
+    gate = CorrectionGate(reach=0.3, ramp_s=0.5, hold_s=1.0)
+    far, near = 1.0, 0.2  # pelvis to the nearest box [m]
+    gate.update(0.0, far)
+    assert gate.apply(np.array([0.02, -0.01])) == (0.0, 0.0)  # closed: d₀ tracks d
+    gate.update(0.25, near)  # at the box: w ramps up at 1 / 0.5 s
+    assert gate.weight == pytest.approx(0.5)
+    assert gate.apply(np.array([0.05, -0.01])) == pytest.approx((0.5 * 0.03, 0.0))
+    gate.update(0.75, near)
+    assert gate.weight == 1.0
+    assert gate.apply(np.array([0.06, 0.01])) == pytest.approx((0.04, 0.02))
+    gate.update(1.5, far)  # left the box 0.75 s ago: held open
+    assert gate.weight == 1.0
+    gate.update(2.0, far)  # 1.25 s ago: ramping out
+    assert gate.weight == pytest.approx(0.0, abs=1e-12)
+    gate.update(2.5, far)
+    assert gate.apply(np.array([0.07, 0.0])) == (0.0, 0.0)
+    gate.update(2.75, near)  # a new contact: a new baseline, the last closed value
+    assert gate.apply(np.array([0.08, 0.0])) == pytest.approx((0.5 * 0.01, 0.0))
+    gate.reset()
+    assert gate.weight == 0.0
+    with pytest.raises(ValueError, match="reach > 0"):
+        CorrectionGate(reach=0.0)
+
+
+def test_a_gated_law_adds_the_gates_share_of_the_correction():
+    gate = CorrectionGate(reach=0.3)
+    law = SteppingLaw(ControllerConfig().hlip, DobConfig(), gate)
+    assert law.gate is gate and SteppingLaw(ControllerConfig().hlip, None, gate).gate is None
+    x_pre, vel_x = (0.05, 0.3, 0.12, 0.25), 0.3
+    plain = plain_law(law, x_pre, vel_x, 0.0, LEFT)
+    law.observers = (FixedCorrection(0.02), FixedCorrection(0.03))
+    gate.update(0.0, 1.0)
+    assert plan(law, x_pre, vel_x, 0.0, LEFT) == pytest.approx(plain)  # away from the boxes
+    law.observers = (FixedCorrection(0.05), FixedCorrection(0.03))
+    gate.update(1.0, 0.0)  # at a box for a whole ramp
+    step = law.plan(Preimpact(*x_pre), np.array([vel_x, 0.0]), LEFT)
+    np.testing.assert_allclose((step.x, step.y), (plain[0] + 0.03, plain[1]), atol=1e-12)
+    assert step.correction == pytest.approx((0.03, 0.0))
 
 
 def test_correction_is_added_before_the_clamps():
