@@ -331,3 +331,13 @@ def test_without_dob_the_summary_and_log_say_so():
     summary = episode.run()
     assert summary["dob"] is None
     assert np.all(np.isnan(episode.log["dob_correction"]))
+
+
+def test_only_cbf_dob_with_a_contact_reach_and_the_box_contact_stage_gates_its_observers():
+    gated = load_scenario("paper", ["controller.dob.contact_reach=0.3"])
+    assert isinstance(Episode(gated, "cbf-dob").controller.stepping.gate, CorrectionGate)
+    assert Episode(gated, "cbf").controller.stepping.gate is None  # no observers
+    assert Episode(load_scenario("paper"), "cbf-dob").controller.stepping.gate is None  # default
+    no_stage = load_scenario("paper", ["controller.dob.contact_reach=0.3",
+                                       "controller.footholds.enabled=false"])
+    assert Episode(no_stage, "cbf-dob").controller.stepping.gate is None

@@ -98,8 +98,7 @@ _TASK_RANGES = {
 _NAVIGATION_RANGES = {
     "kp": positive(20.0, "1/s"), "speed_max": positive(3.0, "m/s"),
     "lateral_speed_max": positive(3.0, "m/s"), "backward_speed_max": positive(3.0, "m/s"),
-    # The reference may run far ahead of the robot (the walk scenarios use 100 m/s, so that
-    # speed_max alone sets the pace).
+    # The reference may run far ahead (the walk scenarios use 100 m/s: speed_max sets the pace).
     "ref_speed": positive(1e3, "m/s"),
     "accel_max": positive(20.0, "m/s²"), "goal_tolerance": positive(10.0, "m"),
 }
@@ -111,8 +110,8 @@ _PROBE_RANGES = {
     "approach_max_steps": Range(1, 100000, "steps"),
     "settle_steps": Range(0, 1000, "steps"), "foot_offset": Range(0.0, 0.5, "m"),
     "transit_backoff": Range(0.0, 2.0, "m"), "transit_lateral_tolerance": positive(1.0, "m"),
-    "retreat": Range(0.0, 2.0, "m"), "max_pokes": Range(1, 100), "repoke_reach_gain":
-    Range(0.0, 10.0),
+    "retreat": Range(0.0, 2.0, "m"), "max_pokes": Range(1, 100),
+    "repoke_reach_gain": Range(0.0, 10.0),
 }
 _ESTIMATION_RANGES = {"gamma": Range(0.0, 1.0), "force_scale": positive(100.0)}
 _SAFETY_RANGES = {
@@ -596,8 +595,9 @@ class DobConfig:
             a box, count as a matched disturbance, as for a DOB on the plant input). Measured
             on ``paper``: with ``"commanded"`` the paper's DOB walked the robot into a box
             (falls in 10 of 10 runs, 8 of them before probing), hence the default.
-        contact_reach: With the box-contact stage the correction acts only near a box (pelvis
-            within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (paper).
+        contact_reach: With the box-contact stage, the correction acts only near a box (pelvis
+            within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (paper). 0.3 on
+            50 held-out paper draws: falls 6 → 8, heavier barrier broken 2 → 6 (design §5.16).
     """
 
     kind: DobKind = "state"
@@ -605,7 +605,7 @@ class DobConfig:
     order: int = 2
     hold: DobHold = "velocity"
     step_input: DobStepInput = "measured"
-    contact_reach: float = 0.3
+    contact_reach: float = 0.0
 
     def __post_init__(self) -> None:
         for key, allowed in (("kind", DOB_KINDS), ("hold", DOB_HOLDS),

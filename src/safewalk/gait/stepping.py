@@ -13,7 +13,7 @@ realised speed: with the stance toe passive the real pivot is not where the H-LI
 which biases the realised speed like a wrong gain (``docs/design.md`` §5.12).
 
 With a :class:`CorrectionGate` the observers' correction acts only while the robot is at a box
-(the interaction it is for), as the change since the contact began (``docs/design.md`` §5.15).
+(the interaction it is for), as the change since the contact began (``docs/design.md`` §5.16).
 """
 
 from __future__ import annotations
