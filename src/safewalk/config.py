@@ -318,11 +318,10 @@ class RatesConfig:
 class FootholdConfig:
     """Contact-aware stepping near the boxes (``safewalk.gait.footholds``).
 
-    Only for the methods that perceive the boxes (``cbf``, ``cbf-dob``), after probing (the
-    probe's kicks and its steps are left alone). On by default as a speed cap: the plan slows
-    before the feet meet a box, stops at one it may not push and pushes the others at
-    ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob`` fell in 4 of 20
-    without it, in 1 with it). The pokes stop falls too but push too slowly: off.
+    Only for ``cbf`` and ``cbf-dob``: after probing, but for ``clip_probing``. On by default
+    as a speed cap: the plan slows before the feet meet a box, stops at one it may not push and
+    pushes the others at ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob``
+    fell in 4 of 20 without it, in 1 with it). The pokes stop falls but push too slowly: off.
 
     Attributes:
         enabled: Turn the stage on.
@@ -351,6 +350,8 @@ class FootholdConfig:
         clip_landing: Also move every landing point out of the boxes' grown footprints
             (measured harmful: a step cut short mid-swing leaves the COM ahead of the foot,
             and a face-on push at 8 kg fell with it and reached the goal without).
+        clip_probing: While probing, move every landing point out of the grown footprints
+            (two 18–30 kg boxes, seed 3, 30 draws, ``cbf``: probing falls 11 → 3; §5.14).
         clearance: Gap a foot keeps from a box in the grown footprints [m].
     """
 
@@ -368,6 +369,7 @@ class FootholdConfig:
     push_force_gain: float = 1.0
     contact_tolerance: float = 0.02
     clip_landing: bool = False
+    clip_probing: bool = True
     clearance: float = 0.03
 
     def __post_init__(self) -> None:
@@ -425,8 +427,7 @@ class ProbeConfig:
         transit_backoff: While the lateral offset to a standoff exceeds
             ``transit_lateral_tolerance``, the robot heads for a point this far behind it
             (sideways stepping drifts forward; measured: 0.2 m over 1 s into the boxes) [m].
-        transit_lateral_tolerance: Lateral offset below which the robot heads for the standoff
-            itself [m].
+        transit_lateral_tolerance: Lateral offset below which it heads for the standoff [m].
         retreat: While the kicked box settles, the robot steps this far back from the
             standoff, so its feet leave the face (measured: stepping in place at the standoff,
             the feet kept landing against an unmoved 15 kg box and the robot yawed and crept
@@ -436,10 +437,8 @@ class ProbeConfig:
             safety planner starting inside its margin, min h −0.13 m²).
         max_pokes: Pokes per box at most; a box whose mass is still unknown after a poke (it
             did not slide) is poked again [-]. Measured: a second poke with a 33 % longer reach
-            on two unmoved 15 kg boxes (μ 0.54, 0.58) threw the robot over in both runs, so the
-            default is one poke.
-        repoke_reach_gain: Each further poke's reach cap is max_reach (1 + gain · pokes so
-            far) [-].
+            on two unmoved 15 kg boxes (μ 0.54, 0.58) threw the robot over in both runs: one.
+        repoke_reach_gain: Each further poke's reach cap is max_reach (1 + gain · pokes) [-].
         approach_max_steps: Steps an approach may take before its box is abandoned unprobed
             (mass unknown: held hard) [-]. Measured: 3 of 20 paper draws stepped in place 5-7 cm
             short of a standoff for 20-40 s (the sway kept resetting the dwell).
