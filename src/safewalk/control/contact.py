@@ -37,9 +37,6 @@ from safewalk.gait.stepping import StepPlan
 from safewalk.geometry import HeadingFrame
 from safewalk.percepts import BoxView
 
-PROBING_CLIP_REACH = 1.0
-"""While probing, a landing point inside a box moves back along the heading to the face met
-within this distance behind it [m] (farther than any box is deep)."""
 BACK_OFF_REACH = 0.3
 """How far into a box's grown footprint a lane's clear path is still measured (as a negative
 distance) [m]."""
@@ -204,33 +201,24 @@ class BoxContact:
 
     def clear_landing(self, step: StepPlan, pivot: NDArray[np.float64],
                       pivot_to_point: NDArray[np.float64], swing_start: NDArray[np.float64],
-                      probing: bool = False) -> StepPlan:
+                      push: bool = True) -> StepPlan:
         """The step with its landing point moved out of the boxes' footprints.
 
-        After probing (``clip_landing``) the landing point moves back along the swing's path
-        from its lift-off point, a pushable box's footprint entered by ``push_depth``. While
-        probing (``clip_probing``) no box may be entered and the landing point moves back
-        along the heading only, to the near face: its lateral placement, which holds the
-        lateral balance, is the stepping law's (moved along the swing's path, a foot lifted
-        beside a box landed wide, the law widened the next step, and a 5 kg box's probing
-        fell within two seconds).
+        After probing with ``clip_landing``; while probing with ``clip_probing`` (then
+        ``push`` is False: no box may be landed in).
 
         Args:
             step: The stepping law's step from the stance pivot, heading frame [m].
             pivot: The stance pivot, world (≥ 2,) [m].
             pivot_to_point: The swing foot's pivot-to-tracked-point offset, heading frame [m].
             swing_start: The swing's lift-off point, world (≥ 2,) [m].
-            probing: Clip as while probing.
+            push: Whether a pushable box's footprint may be entered by ``push_depth``.
         """
         frame = self.frame
         local = np.array([step.x + pivot_to_point[0], step.y + pivot_to_point[1]])
         target = pivot[:2] + frame.to_world(local)
-        if probing:
-            pushable = [False] * len(self.footprints)
-            start = target - frame.to_world(np.array([PROBING_CLIP_REACH, 0.0]))
-        else:
-            pushable, start = self.pushable(), swing_start
-        landing = self.guard.land(start, target, self.footprints, pushable)
+        pushable = self.pushable() if push else [False] * len(self.footprints)
+        landing = self.guard.land(swing_start, target, self.footprints, pushable)
         if landing.box < 0:
             return step
         cleared = frame.to_local(np.array([landing.x, landing.y]) - pivot[:2]) - pivot_to_point

@@ -249,7 +249,7 @@ class WalkingController:
               and self.box_contact.config.clip_probing):
             self.box_contact.perceive(self._perceive())
             step = self.box_contact.clear_landing(step, pivot, robot.pivot_to_point[swing],
-                                                  gait.swing_start, probing=True)
+                                                  gait.swing_start, push=False)
         reference = gait.swing_reference(frame, pivot, (step.x, step.y),
                                          robot.pivot_to_point[swing])
         self._set_targets(self.wbc.single_support(stance, reference))
