@@ -126,4 +126,4 @@ def test_while_probing_no_box_may_be_landed_in_not_even_a_pushable_one():
     assert pushed.x == pytest.approx(0.72 + contact.config.push_depth)
     probing = contact.clear_landing(step, np.zeros(2), np.zeros(2), np.zeros(3), push=False)
     assert probing.blocked_by == 1 and probing.x == pytest.approx(0.72)
-    assert contact.config.clip_probing  # on by default
+    assert not contact.config.clip_probing  # an ablation, off by default

@@ -350,8 +350,8 @@ class FootholdConfig:
         clip_landing: Also move every landing point out of the boxes' grown footprints
             (measured harmful: a step cut short mid-swing leaves the COM ahead of the foot,
             and a face-on push at 8 kg fell with it and reached the goal without).
-        clip_probing: While probing, move every landing point out of the grown footprints
-            (two 18–30 kg boxes, seed 3, 30 draws, ``cbf``: probing falls 11 → 3; §5.14).
+        clip_probing: While probing, move every landing point out of the grown footprints (an
+            ablation: probing falls 11 → 3 of 30 with two 18–30 kg boxes, but a 5 kg box fell).
         clearance: Gap a foot keeps from a box in the grown footprints [m].
     """
 
@@ -369,7 +369,7 @@ class FootholdConfig:
     push_force_gain: float = 1.0
     contact_tolerance: float = 0.02
     clip_landing: bool = False
-    clip_probing: bool = True
+    clip_probing: bool = False
     clearance: float = 0.03
 
     def __post_init__(self) -> None:
