@@ -277,6 +277,7 @@ class NavigationConfig:
         accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
             or a push of the reference) ramps instead of jumping.
         goal_tolerance: Distance at which the goal counts as reached [m].
+        stand: At rest (goal reached, or no route) stand in double support (off: steps in place).
     """
 
     kp: float = 1.0
@@ -286,6 +287,7 @@ class NavigationConfig:
     ref_speed: float = 0.3
     accel_max: float = 0.3
     goal_tolerance: float = 0.10
+    stand: bool = False
 
     def __post_init__(self) -> None:
         _check_ranges("navigation", self, _NAVIGATION_RANGES)
@@ -297,11 +299,10 @@ class RatesConfig:
 
     Attributes:
         pd_hz: Joint PD rate [Hz]; equals the simulation rate 1/timestep.
-        planner_hz: IK, gravity feed-forward and stepping rate [Hz]; must divide pd_hz.
-            1 kHz by default. 500 Hz halves the controller's cost and walks the same without
-            pushes, but the observer's push recovery got worse: 80 N forward for 0.2 s at
-            five phases of the step, ``cbf-dob`` stayed up in 2 of 5 runs at 1 kHz and in
-            none at 500 Hz (``baseline``: 2 of 5 at both; docs/design.md §5.9).
+        planner_hz: IK, gravity feed-forward and stepping rate [Hz]; must divide pd_hz. 500 Hz
+            halves the cost and walks the same without pushes, but the observer's push recovery
+            got worse (80 N forward for 0.2 s at five phases of the step, ``cbf-dob`` stayed up
+            in 2 of 5 runs at 1 kHz, in none at 500 Hz; ``baseline`` 2 of 5: design.md §5.9).
     """
 
     pd_hz: float = 2000.0

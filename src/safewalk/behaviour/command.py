@@ -114,6 +114,27 @@ class Behaviour:
         """Whether probing is under way (it is over, or there is none, otherwise)."""
         return self.probe is not None and not self.probe.done
 
+    def at_rest(self, t: float, pelvis: NDArray[np.float64], slack: float = 1.0) -> bool:
+        """Whether the robot has nowhere to go: it may stand still.
+
+        Probing is over (or there is none), and either the detour found no route (the plan
+        holds at a safe standoff) or the goal reference has ended with the pelvis within
+        ``slack`` × the goal tolerance of the goal.
+
+        Args:
+            t: Time [s].
+            pelvis: Pelvis x, y [m].
+            slack: Scale on the goal tolerance (> 1: the hysteresis of a robot already
+                standing).
+        """
+        if self.probing or self.navigator is None:
+            return False
+        if self.detour is not None and self.detour.blocked:
+            return True
+        navigator = self.navigator
+        return bool(t >= navigator.start_time + navigator.duration and np.hypot(
+            *(self.goal - pelvis[:2])) <= slack * self._navigator_config.goal_tolerance)
+
     def reset(self, start_time: float, pelvis: NDArray[np.float64]) -> None:
         """The goal reference leaves the pelvis position at ``start_time`` [s]."""
         self.navigator = Navigator(np.array(pelvis, float), self.goal, self._navigator_config,

@@ -144,4 +144,4 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     return WalkingController(robot, servos, frame, gait, stepping, wbc, behaviour, interaction,
                              perception, composition,
                              round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt,
-                             box_contact)
+                             box_contact, stand=cfg.navigation.stand)

@@ -23,7 +23,7 @@ class GaitSnapshot(NamedTuple):
     """The gait at the end of a tick.
 
     Attributes:
-        mode: ``"shift"`` or ``"walk"``.
+        mode: ``"shift"``, ``"walk"`` or ``"stand"`` (``GaitState.mode``).
         stance: Stance leg (0 left, 1 right); meaningful in ``"walk"``.
         step_count: Steps completed.
         last_step: The last realised pivot-to-pivot step, heading frame (2,) [m].

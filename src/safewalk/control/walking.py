@@ -22,7 +22,8 @@ values handed on are checked finite (``safewalk.faults``):
       → TickRecord
 
 In the starting shift (double support) only the whole-body controller runs, on the gait's
-COM reference.
+COM reference; so while standing at rest, until the capture point leaves the feet's support
+(a push: the robot steps) or the behaviour has somewhere to go again (``GaitScheduler``).
 """
 
 from __future__ import annotations
@@ -35,17 +36,31 @@ import numpy as np
 
 from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
 from safewalk.behaviour.detour import DetourReport
-from safewalk.biped import Biped
+from safewalk.biped import LEFT, RIGHT, Biped
 from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition, GaitSnapshot, TickRecord
 from safewalk.estimation.interaction import InteractionReport, InteractionSensing
 from safewalk.faults import ControlFault, all_finite, require_finite
-from safewalk.gait.scheduler import GaitScheduler
+from safewalk.gait.scheduler import (
+    STAND_DCM_GAIN,
+    STAND_ENTRY_MARGIN,
+    STAND_ENTRY_SPEED,
+    STAND_STAGGER_MAX,
+    STEP_OUT_SPEED,
+    GaitScheduler,
+    left_share,
+    support_excess,
+)
 from safewalk.gait.stepping import SteppingLaw, StepPlan
 from safewalk.geometry import HeadingFrame
 from safewalk.percepts import BoxView
 from safewalk.robots.servos import PdServos
 from safewalk.wbc.whole_body import JointTargets, WholeBodyController
+
+RECOVERY_STEPS = 4
+"""Steps a pushed robot takes before it may stand again."""
+STAND_SLACK = 2.0
+"""A standing robot walks again once the pelvis is this many goal tolerances from the goal."""
 
 
 class WalkingController:
@@ -66,6 +81,8 @@ class WalkingController:
         composition: Which stages these are (for the record's readers).
         control_every: Simulation steps per control tick.
         sim_dt: Simulation step [s].
+        stand: Stand in double support at rest (``Behaviour.at_rest``) instead of stepping in
+            place.
 
     Attributes:
         tau: Joint torques of the last completed simulation step (nu,) [N·m].
@@ -78,7 +95,7 @@ class WalkingController:
                  interaction: InteractionSensing | None,
                  perception: Callable[[mujoco.MjData], BoxView] | None,
                  composition: Composition, control_every: int, sim_dt: float,
-                 box_contact: BoxContact | None = None) -> None:
+                 box_contact: BoxContact | None = None, stand: bool = False) -> None:
         self.robot = robot
         self.servos = servos
         self.frame = frame
@@ -94,6 +111,8 @@ class WalkingController:
         if box_contact is not None and perception is None:
             raise ValueError("the box-contact stage needs the boxes' perception")
         self.box_contact = box_contact
+        self.stand = stand
+        self._stand_after_step = 0  # the step count from which the robot may stand again
         self.record: TickRecord | None = None
         self._targets: JointTargets | None = None
         self._command: VelocityCommand = REST
@@ -153,9 +172,10 @@ class WalkingController:
         self._data = data
         self.robot.update(data)
         step = None
-        if self.gait.state.mode == "shift":
+        mode = self.gait.state.mode
+        if mode == "shift":
             self._shift_tick()
-        else:
+        elif mode == "walk" or self._stand_tick():
             step = self._walk_tick()
         state = self.gait.state
         interaction = self.interaction
@@ -183,6 +203,42 @@ class WalkingController:
             self.gait.begin_walk()
             self._start_swing()
 
+    def _capture_point(self) -> np.ndarray:
+        """ξ = c + ċ / λ of the H-LIP, world x, y [m]."""
+        robot = self.robot
+        return robot.com[:2] + robot.com_velocity[:2] / self.stepping.model.lam
+
+    def _stand_tick(self) -> bool:
+        """Standing: hold the COM over the feet; whether the robot must step this tick.
+
+        The centre of pressure follows the capture-point law (``left_share``) through the
+        feet's loads. A push makes the robot step: the capture point outside the feet's
+        support (no centre of pressure can stop the COM then), or, once settled, the COM moving
+        faster than ``STEP_OUT_SPEED``; the leg on the side the capture point went steps
+        (``GaitScheduler.step_out``); so does a goal no longer reached (such steps carried the
+        robot away) or a route found again.
+        """
+        robot, gait, frame = self.robot, self.gait, self.frame
+        capture = self._capture_point()
+        reference = gait.stand_reference(robot.time)
+        pushed = support_excess(frame, capture, robot.pivot, robot.foot_half_length) > 0.0 or (
+            reference.done and np.hypot(*robot.com_velocity[:2]) > STEP_OUT_SPEED)
+        if pushed or not self.behaviour.at_rest(robot.time, robot.pelvis_xy, slack=STAND_SLACK):
+            middle = 0.5 * (robot.pivot[LEFT][:2] + robot.pivot[RIGHT][:2])
+            lateral = frame.local(*(capture - middle))[1]
+            # The stance on the side the capture point went: the COM moves toward it, as on
+            # the gait's orbit. Little sideways motion: a half step, as after the shift.
+            gait.step_out(RIGHT if lateral >= 0.0 else LEFT,
+                          half=abs(frame.local(*robot.com_velocity[:2])[1]) < STEP_OUT_SPEED)
+            self._stand_after_step = gait.state.step_count + RECOVERY_STEPS
+            self._start_swing()
+            return True
+        lam = self.stepping.model.lam
+        share = left_share(capture, reference.com[:2] + reference.com_velocity[:2] / lam,
+                           robot.pivot, STAND_DCM_GAIN)
+        self._set_targets(self.wbc.double_support(reference.com, reference.com_velocity, share))
+        return False
+
     def _start_swing(self) -> None:
         robot, gait = self.robot, self.gait
         gait.start_swing(self.frame, robot.swing_point[gait.state.swing], self._command.kick)
@@ -203,14 +259,28 @@ class WalkingController:
                            self._command.velocity)
         if gait.switch_stance(realised, robot.pivot[new]):
             self.behaviour.kick_finished()
+        if (self.stand and self.behaviour.at_rest(robot.time, robot.pelvis_xy)
+                and gait.state.step_count >= self._stand_after_step
+                and abs(realised[0]) <= STAND_STAGGER_MAX
+                and np.hypot(*robot.com_velocity[:2]) <= STAND_ENTRY_SPEED
+                and support_excess(self.frame, self._capture_point(), robot.pivot,
+                                   robot.foot_half_length) <= -STAND_ENTRY_MARGIN):
+            gait.begin_stand(robot.time, robot.com, robot.com_velocity, robot.pivot)
+            return
         self._start_swing()
 
-    def _walk_tick(self) -> StepPlan:
-        """Single support: the stepping law places the swing foot, the WBC tracks it."""
+    def _walk_tick(self) -> StepPlan | None:
+        """Single support: the stepping law places the swing foot, the WBC tracks it.
+
+        None if the gait stopped at this tick's touchdown (then it stands).
+        """
         robot, gait, stepping, frame = self.robot, self.gait, self.stepping, self.frame
         state = gait.state
         if gait.advance(self.control_dt, robot.touching(state.swing)):
             self._touchdown()
+            if state.mode == "stand":
+                self._stand_tick()  # just stopped, the capture point inside the support
+                return None
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
         box_contact = self.box_contact if not self.behaviour.probing else None

@@ -8,6 +8,12 @@ first step (``docs/design.md`` §5.5). A step ends at touchdown of the swing foo
 half-length step, is the foot still being down), or at ``swing.late_touchdown_phase`` without
 one. The swing foot follows ``SwingTrajectory`` to the landing point the stepping law chooses,
 re-targeted every tick; a probing kick superimposes an out-and-back poke on one swing.
+
+At rest (the goal reached) the gait stands: at a touchdown with the feet side by side it stays
+in double support and the COM settles over the middle of the feet in ``STAND_SETTLE_S`` (a
+cubic from the COM's position and velocity then), the centre of pressure placed by the feet's
+loads (``left_share``). It steps again when pushed, or when it has somewhere to go
+(``step_out``).
 """
 
 from __future__ import annotations
@@ -28,6 +34,22 @@ SHIFT_DURATION = 0.6
 """Duration of the initial double-support COM shift [s]."""
 POKE_WINDOW = (0.15, 1.0)
 """Swing phases between which a probing poke leaves and rejoins the swing path."""
+STAND_SETTLE_S = 0.8
+"""Duration of the COM's settling over the middle of the feet when the gait stops [s]."""
+STAND_DCM_GAIN = 1.0
+"""Gain k of the standing robot's capture-point law (``left_share``) [-]."""
+STAND_ENTRY_SPEED = 0.4
+"""Largest horizontal COM speed at a touchdown from which the gait stops [m/s] (stepping in
+place the COM sways at 0.2–0.3 m/s then; the capture point must also lie within the feet)."""
+STAND_ENTRY_MARGIN = 0.05
+"""How far inside the feet's support the capture point must lie for the gait to stop [m]
+(stepping in place it lies 8–9 cm inside at a touchdown)."""
+STAND_STAGGER_MAX = 0.06
+"""Largest sagittal offset of the feet from which the gait stops [m]: the two feet's centre of
+pressure lies on the segment between them, which must run across the heading to hold the COM
+sideways (a line foot bears no moment about its sole)."""
+STEP_OUT_SPEED = 0.15
+"""COM speed above which a settled standing robot steps: it was pushed [m/s]."""
 
 
 class KickRequest(NamedTuple):
@@ -79,7 +101,8 @@ class GaitState:
     """Where the gait is.
 
     Attributes:
-        mode: ``"shift"`` (initial double support) or ``"walk"`` (single support).
+        mode: ``"shift"`` (double support before walking), ``"walk"`` (single support) or
+            ``"stand"`` (double support at rest).
         stance: Stance leg (0 left, 1 right) in single support.
         step_time: Time since the start of the current step [s].
         step_count: Number of completed steps.
@@ -100,6 +123,57 @@ class GaitState:
     def swing(self) -> int:
         """The swing leg."""
         return 1 - self.stance
+
+
+def support_excess(frame: HeadingFrame, capture_point: NDArray[np.float64],
+                   pivots: NDArray[np.float64], sole_reach: float) -> float:
+    """How far the capture point lies outside the support of two feet down [m], < 0 inside.
+
+    The support is the band, in the heading frame, between the feet's lateral positions and
+    along the heading from the rear pivot − ``sole_reach`` to the front pivot + ``sole_reach``
+    (a line foot bears load along its sole, not across it). Returns the larger of the two
+    excesses.
+
+    Args:
+        frame: The heading frame.
+        capture_point: ξ = c + ċ / λ, world x, y [m].
+        pivots: Both feet's pivots, world (2, ≥ 2) [m].
+        sole_reach: How far along the heading a foot bears load from its pivot [m].
+    """
+    xi = frame.local(float(capture_point[0]), float(capture_point[1]))
+    left = frame.local(float(pivots[0][0]), float(pivots[0][1]))
+    right = frame.local(float(pivots[1][0]), float(pivots[1][1]))
+    lateral = max(min(left[1], right[1]) - xi[1], xi[1] - max(left[1], right[1]))
+    sagittal = max(min(left[0], right[0]) - sole_reach - xi[0],
+                   xi[0] - max(left[0], right[0]) - sole_reach)
+    return max(lateral, sagittal)
+
+
+def left_share(capture_point: NDArray[np.float64], capture_reference: NDArray[np.float64],
+               pivots: NDArray[np.float64], gain: float, limits: tuple[float, float] = (0.1, 0.9)
+               ) -> float:
+    """The left foot's share α of the weight that puts the centre of pressure where it must be.
+
+    The capture point ξ of the LIP diverges from the centre of pressure p, ξ̇ = λ (ξ − p), so
+    p* = ξ + k (ξ − ξ_ref) drives ξ to a still ξ_ref at the rate λ k (a DCM tracking law). Two feet
+    place p on the segment between their pivots, p = α p_L + (1 − α) p_R: α is p*'s projection
+    onto it, clipped to ``limits`` (neither foot unloaded).
+
+    Args:
+        capture_point: ξ, world x, y [m].
+        capture_reference: ξ_ref, world x, y [m].
+        pivots: The feet's pivots (left, right), world (2, ≥ 2) [m].
+        gain: k [-].
+        limits: Smallest and largest α.
+    """
+    target = capture_point + gain * (capture_point - capture_reference)
+    left, right = pivots[0][:2], pivots[1][:2]
+    axis = left - right
+    length_sq = float(axis @ axis)
+    if length_sq < 1e-12:
+        return 0.5
+    share = float((target - right) @ axis) / length_sq
+    return min(max(share, limits[0]), limits[1])
 
 
 class GaitScheduler:
@@ -128,6 +202,7 @@ class GaitScheduler:
         self._shift_from = np.zeros(3)
         self._shift_to = np.zeros(3)
         self._shift_start = 0.0
+        self._stand_velocity = np.zeros(3)
         self._kick_step: int | None = None  # step count of the swing that is the kick
         self._poke_reach = np.zeros(2)
 
@@ -161,6 +236,54 @@ class GaitScheduler:
         com = self._shift_from + (self._shift_to - self._shift_from) * blend
         com_velocity = (self._shift_to - self._shift_from) * blend_rate
         return ShiftReference(com, com_velocity, s >= 1.0)
+
+    def begin_stand(self, t: float, com: NDArray[np.float64],
+                    com_velocity: NDArray[np.float64], pivots: NDArray[np.float64]) -> None:
+        """Both feet down at time ``t``: stand, the COM settling over the middle of the feet.
+
+        Args:
+            t: Time [s].
+            com: COM position, world (3,) [m].
+            com_velocity: COM velocity, world (3,) [m/s].
+            pivots: Both feet's pivots, world (2, ≥ 2) [m].
+        """
+        self.state.mode = "stand"
+        self._shift_from = com.copy()
+        self._stand_velocity = com_velocity.copy()
+        middle = 0.5 * (pivots[0][:2] + pivots[1][:2])
+        self._shift_to = np.array([middle[0], middle[1], self.ground_height + self.z0])
+        self._shift_start = t
+
+    def stand_reference(self, t: float) -> ShiftReference:
+        """COM reference while standing: the cubic from the COM's state at the stop to rest.
+
+        p(s) = h₀₀ p₀ + h₁₀ T v₀ + h₀₁ p₁ (cubic Hermite, s = (t − t₀)/T, T =
+        ``STAND_SETTLE_S``), then p₁; ``done`` once settled.
+        """
+        duration = STAND_SETTLE_S
+        s = min(max((t - self._shift_start) / duration, 0.0), 1.0)
+        h00, h10, h01 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, 3 * s**2 - 2 * s**3
+        d00, d10, d01 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, 6 * s - 6 * s**2
+        p0, v0, p1 = self._shift_from, self._stand_velocity, self._shift_to
+        if s >= 1.0:
+            return ShiftReference(p1.copy(), np.zeros(3), True)
+        com = h00 * p0 + h10 * duration * v0 + h01 * p1
+        com_velocity = (d00 * p0 + d01 * p1) / duration + d10 * v0
+        return ShiftReference(com, com_velocity, False)
+
+    def step_out(self, swing: int, half: bool) -> None:
+        """Standing, the robot must step: a step of ``swing`` from double support.
+
+        Args:
+            swing: The stepping leg.
+            half: A half-length step (as after the starting shift), for a push with little
+                sideways motion: the COM lies between the feet, half a step width from the
+                stance, and falls toward the swing side for as long as the swing lasts.
+                Else a full step: the COM moves toward the stance, as on the gait's orbit.
+        """
+        self.state.mode = "walk"
+        self.state.stance = 1 - swing
+        self.state.step_time = 0.5 * self.model.t_ssp if half else 0.0
 
     def begin_walk(self) -> None:
         """The shift ended at mid-stance of the orbit: the first step is a half step."""

@@ -130,6 +130,7 @@ class EpisodeMetrics:
     saturated_ticks: int = 0
     max_torque: NDArray[np.float64] = field(init=False)
     reached_time: float | None = None
+    standing_time: float = 0.0
     yaw_errors: list[float] = field(default_factory=list)
     step_lengths_x: list[float] = field(default_factory=list)
     footsteps: list[tuple[float, float, float, float]] = field(default_factory=list)
@@ -254,6 +255,8 @@ class EpisodeAccount:
             self._record = record
             self._new_record(record)
         gait = record.gait
+        if gait.mode == "stand":
+            metrics.standing_time += steps * self._timestep
         self.contacts.update(self.data, steps * self._timestep, record.probing,
                              gait.stance ^ 1 if gait.mode == "walk" else -1)
         goal_sq = step_metrics_nb(tau, metrics.max_torque, self._qpos, self._xpos,

@@ -52,6 +52,7 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "goal_error_m": goal_error,
         "distance_walked_m": float(np.linalg.norm(data.qpos[0:2] - np.asarray(scenario.start))),
         "time_to_goal_s": metrics.reached_time,
+        "standing_time_s": metrics.standing_time,
         "sim_time_s": float(data.time),
         "wall_time_s": wall,
         "real_time_factor": float(data.time) / wall if wall > 0 else None,

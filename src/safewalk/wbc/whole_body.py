@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from safewalk.biped import LEFT, RIGHT, Biped
 from safewalk.config import GainsConfig, TaskConfig
 from safewalk.gait.scheduler import SwingReference
-from safewalk.geometry import HeadingFrame, quat_mul, yaw_quat
+from safewalk.geometry import GRAVITY, HeadingFrame, quat_mul, yaw_quat
 from safewalk.wbc.kernels import wbc_solve_nb
 from safewalk.wbc.tasks import pelvis_rows_nb, single_support_rows_nb
 
@@ -86,6 +86,7 @@ class WholeBodyController:
                  frame: HeadingFrame, com_height: float, ground_height: float) -> None:
         self.robot = robot
         self.task = task
+        self.frame = frame
         self.com_height = com_height
         self.ground_height = ground_height
         # Desired orientations for the heading: pelvis level, each foot flat and turned with
@@ -113,6 +114,8 @@ class WholeBodyController:
         self._velocity = np.zeros(self._n_task)
         # Double-support rows: COM position (0–2), pelvis orientation (3–5).
         self._double_task = np.zeros((6, nv))
+        self._no_rows = np.zeros((0, nv))
+        self._lip_stiffness = GRAVITY / com_height  # λ² [1/s²]
         self._double_error = np.zeros(6)
         self._double_velocity = np.zeros(6)
         self._n_holonomic = robot.holonomic_rows.shape[0]
@@ -120,9 +123,18 @@ class WholeBodyController:
         n_contact = robot.contact_rows(LEFT).shape[0]
         self._constraints = np.zeros((self._n_closure + n_contact, nv))
 
-    def double_support(self, com: NDArray[np.float64],
-                       com_velocity: NDArray[np.float64]) -> JointTargets:
-        """Both feet on the floor: track a COM position and velocity reference (world) [m, m/s]."""
+    def double_support(self, com: NDArray[np.float64], com_velocity: NDArray[np.float64],
+                       left_share: float | None = None) -> JointTargets:
+        """Both feet on the floor: track a COM position and velocity reference (world) [m, m/s].
+
+        Args:
+            com: COM position reference, world (3,) [m].
+            com_velocity: COM velocity reference, world (3,) [m/s].
+            left_share: The share α of the weight the left foot should carry, the right
+                1 − α: the feed-forward then holds the vertical foot forces f_z = (α, 1 − α) m g
+                (``c − J_zᵀ f_z`` balanced on the closure and the feet's horizontal force rows),
+                which places the centre of pressure; None: the least-norm torques decide.
+        """
         robot = self.robot
         task_jac, error, velocity = self._double_task, self._double_error, self._double_velocity
         task_jac[0:3] = robot.com_jac
@@ -133,12 +145,32 @@ class WholeBodyController:
                        self.task.pelvis_damping_time, task_jac, error, 3)
         constraints = np.vstack((robot.holonomic_rows, robot.frozen_rows,
                                  robot.contact_rows(LEFT), robot.contact_rows(RIGHT)))
-        # Feed-forward in double support: the closure and 3 force rows per foot (no ground
-        # moments).
-        ff_rows = np.vstack((robot.foot_jac_pos[LEFT], robot.foot_jac_pos[RIGHT]))
-        return self._solve(task_jac, error, velocity, constraints, ff_rows, False,
+        left, right = robot.foot_jac_pos[LEFT], robot.foot_jac_pos[RIGHT]
+        if left_share is None:
+            # Feed-forward in double support: the closure and 3 force rows per foot (no ground
+            # moments).
+            return self._solve(task_jac, error, velocity, constraints,
+                               np.vstack((left, right)), False, robot.passive_motors(None),
+                               FF_RCOND_DOUBLE, ("double", "double"), 0.0)
+        # The centre of pressure: across the heading where the share places it, on the segment
+        # p = α p_L + (1 − α) p_R; along the heading under the COM, clipped to the soles (a
+        # line foot bears load anywhere along its sole). The LIP's horizontal ground force
+        # there, m λ² (c − p), is shared like the weight.
+        frame = self.frame
+        pressure = frame.to_local(left_share * robot.pivot[LEFT][:2]
+                                  + (1.0 - left_share) * robot.pivot[RIGHT][:2])
+        com = frame.to_local(robot.com[:2])
+        feet = (frame.local(float(robot.pivot[LEFT][0]), float(robot.pivot[LEFT][1]))[0],
+                frame.local(float(robot.pivot[RIGHT][0]), float(robot.pivot[RIGHT][1]))[0])
+        reach = robot.foot_half_length
+        pressure[0] = min(max(com[0], min(feet) - reach), max(feet) + reach)
+        force = np.empty(3)
+        force[:2] = robot.mass * self._lip_stiffness * frame.to_world(com - pressure)
+        force[2] = robot.mass * GRAVITY
+        bias = robot.bias - (left.T @ (left_share * force) + right.T @ ((1.0 - left_share) * force))
+        return self._solve(task_jac, error, velocity, constraints, self._no_rows, False,
                            robot.passive_motors(None), FF_RCOND_DOUBLE, ("double", "double"),
-                           0.0)
+                           0.0, bias)
 
     def single_support(self, stance: int, swing: SwingReference) -> JointTargets:
         """One foot on the floor: pelvis, COM height and the swing foot (module docstring)."""
@@ -166,16 +198,18 @@ class WholeBodyController:
                velocity: NDArray[np.float64], constraints: NDArray[np.float64],
                ff_rows: NDArray[np.float64], ff_extends_ik: bool,
                passive: NDArray[np.bool_], ff_rcond: float, roles: tuple[str, str],
-               swing_error: float) -> JointTargets:
+               swing_error: float, bias: NDArray[np.float64] | None = None) -> JointTargets:
         """Projection IK and gravity feed-forward in one compiled call (``wbc.kernels``).
 
         The closure rows (loops and locked springs) come first in ``constraints``, the contact
-        rows after them; only the robot's dofs take part.
+        rows after them; only the robot's dofs take part. ``bias`` replaces the robot's bias
+        forces in the feed-forward balance (prescribed contact forces moved into it).
         """
         robot = self.robot
         dq, qdot, rank, tau_ff = wbc_solve_nb(
             constraints, self._n_closure, task_jac, error, velocity, IK_RCOND, ff_rows,
-            ff_extends_ik, robot.motor_dofs, robot.bias, passive, ff_rcond, robot.robot_nv)
+            ff_extends_ik, robot.motor_dofs, robot.bias if bias is None else bias, passive,
+            ff_rcond, robot.robot_nv)
         motors = robot.motor_dofs
         kp, kd = self._gains[roles]
         return JointTargets(robot.motor_q + dq[motors], qdot[motors], tau_ff, kp, kd, rank,
