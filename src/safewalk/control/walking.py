@@ -214,9 +214,9 @@ class WalkingController:
         The centre of pressure follows the capture-point law (``left_share``) through the
         feet's loads. A push makes the robot step: the capture point outside the feet's
         support (no centre of pressure can stop the COM then), or, once settled, the COM moving
-        faster than ``STEP_OUT_SPEED``; the leg on the side the capture point went steps
-        (``GaitScheduler.step_out``); so does a goal no longer reached (such steps carried the
-        robot away) or a route found again.
+        faster than ``STEP_OUT_SPEED``; the foot on the side the capture point went stays the
+        stance and the other leg steps (``GaitScheduler.step_out``); so it does when the goal
+        is no longer reached (such steps carried the robot away) or a route is found again.
         """
         robot, gait, frame = self.robot, self.gait, self.frame
         capture = self._capture_point()

@@ -20,7 +20,8 @@ Double support (``double_support``, the starting shift): the COM position and th
 orientation, both feet's contact rows; the feed-forward uses only the three force rows of each
 foot (no ground moments), with a larger singular-value cut-off: with the motors and springs
 locked a robot on two feet can still roll about the line between them (``docs/design.md``
-§5.10).
+§5.10). Standing at rest, the feed-forward holds prescribed foot forces instead, which place
+the centre of pressure where the capture-point law asks (§5.11).
 
 The IK error on the COM height and pelvis orientation rows is damped, e + T_d (ξ̇ᵈ − ξ̇): the
 joint-side damping cannot see motion of the springs, so without it the body bounces on them.
@@ -130,10 +131,11 @@ class WholeBodyController:
         Args:
             com: COM position reference, world (3,) [m].
             com_velocity: COM velocity reference, world (3,) [m/s].
-            left_share: The share α of the weight the left foot should carry, the right
-                1 − α: the feed-forward then holds the vertical foot forces f_z = (α, 1 − α) m g
-                (``c − J_zᵀ f_z`` balanced on the closure and the feet's horizontal force rows),
-                which places the centre of pressure; None: the least-norm torques decide.
+            left_share: The share α of the load the left foot should carry, the right 1 − α:
+                the feed-forward then holds prescribed foot forces f_L = α f, f_R = (1 − α) f,
+                f = (m λ² (c − p), m g) with p their centre of pressure (below), balancing
+                ``c − J_Lᵀ f_L − J_Rᵀ f_R`` on the closure alone; None: the feet's force rows
+                join the closure and the least-norm torques decide the loads.
         """
         robot = self.robot
         task_jac, error, velocity = self._double_task, self._double_error, self._double_velocity
@@ -160,8 +162,7 @@ class WholeBodyController:
         pressure = frame.to_local(left_share * robot.pivot[LEFT][:2]
                                   + (1.0 - left_share) * robot.pivot[RIGHT][:2])
         com = frame.to_local(robot.com[:2])
-        feet = (frame.local(float(robot.pivot[LEFT][0]), float(robot.pivot[LEFT][1]))[0],
-                frame.local(float(robot.pivot[RIGHT][0]), float(robot.pivot[RIGHT][1]))[0])
+        feet = (frame.to_local(robot.pivot[LEFT][:2])[0], frame.to_local(robot.pivot[RIGHT][:2])[0])
         reach = robot.foot_half_length
         pressure[0] = min(max(com[0], min(feet) - reach), max(feet) + reach)
         force = np.empty(3)
