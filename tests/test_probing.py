@@ -10,6 +10,7 @@ import pytest
 from safewalk.analysis.estimation import estimate_masses, write_estimation
 from safewalk.cli import main
 from safewalk.control.walking import WalkingController
+from safewalk.runner import Episode
 from safewalk.scenario import load_scenario
 
 # MuJoCo's ground truth that only metrics and tests may read: the contact list and forces,
@@ -112,3 +113,32 @@ def test_contact_truth_names_the_kicking_feet(probed):
         assert all(e["end_s"] >= e["start_s"] for e in kicks)
     totals = summary["contact_impulse_ns"]
     assert sum(totals["heavy"].values()) > 1.0 and sum(totals["light"].values()) > 1.0
+
+
+# A box no kick slides (29 kg at μ 0.47: 134 N), the first box of a stress draw that fell with
+# the old 0.12 m standoff: its braking steps and the later swings struck the face it stood at.
+UNMOVABLE = """
+name = "unmovable"
+duration_s = 11.0
+start = [0.0, 0.0]
+goal = [3.2, 0.0]
+[[obstacles]]
+name = "box"
+position = [0.97, 0.42]
+size = [0.3, 0.3, 0.3]
+mass_kg = 29.0
+friction = 0.47
+"""
+
+
+def test_probing_a_box_it_cannot_slide_touches_it_only_with_the_kick(tmp_path):
+    # Ground truth: while probing, the box is touched by the kicking foot's poke alone (a
+    # rebound of the same swing counts), never by a braking step, a later swing or a shin.
+    path = tmp_path / "unmovable.toml"
+    path.write_text(UNMOVABLE)
+    summary = Episode(load_scenario(str(path)), method="cbf").run()
+    assert not summary["fell"]
+    probing = [e for e in summary["contacts"] if e["phase"] == "probing"]
+    assert probing and all(e["body"].endswith("foot") for e in probing)
+    assert probing[-1]["start_s"] - probing[0]["start_s"] < 1.0  # one kick, no later strikes
+    assert sum(e["impulse_ns"] for e in probing) < 15.0

@@ -319,7 +319,7 @@ class RatesConfig:
 class FootholdConfig:
     """Contact-aware stepping near the boxes (``safewalk.gait.footholds``).
 
-    Only for ``cbf`` and ``cbf-dob``: after probing, but for ``clip_probing``. On by default
+    Only for ``cbf`` and ``cbf-dob``, after probing. On by default
     as a speed cap: the plan slows before the feet meet a box, stops at one it may not push and
     pushes the others at ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob``
     fell in 4 of 20 without it, in 1 with it). The pokes stop falls but push too slowly: off.
@@ -351,8 +351,6 @@ class FootholdConfig:
         clip_landing: Also move every landing point out of the boxes' grown footprints
             (measured harmful: a step cut short mid-swing leaves the COM ahead of the foot,
             and a face-on push at 8 kg fell with it and reached the goal without).
-        clip_probing: While probing, move every landing point out of the grown footprints (an
-            ablation: probing falls 11 → 3 of 30 with two 18–30 kg boxes, but a 5 kg box fell).
         clearance: Gap a foot keeps from a box in the grown footprints [m].
     """
 
@@ -370,7 +368,6 @@ class FootholdConfig:
     push_force_gain: float = 1.0
     contact_tolerance: float = 0.02
     clip_landing: bool = False
-    clip_probing: bool = False
     clearance: float = 0.03
 
     def __post_init__(self) -> None:
@@ -414,11 +411,14 @@ class ProbeConfig:
 
     Attributes:
         enabled: Kick each box once before heading to the goal (the estimation methods).
-        standoff: Distance from the near face to the kicking foot's centre at the standoff [m].
+        standoff: Distance from the near face to the kicking foot's centre at the standoff [m]:
+            room for the steps that brake the approach and the kick (measured at 0.12 m, the
+            toe 2 cm from the face, a braking step struck the face, the robot crept in and fell
+            in 11 of 30 draws of two 18-30 kg boxes; at 0.2 m none, docs/design.md §5.14).
         kick_depth: How far past the near face the kick aims the foot centre [m].
-        max_reach: Cap on the poke's forward reach from the lifting foot [m]: a longer, faster
-            poke throws the body forward (measured: a 0.29 m poke walked the robot into the
-            boxes).
+        max_reach: Cap on the poke's forward reach from the lifting foot [m]: the standoff plus
+            a few cm (a longer, faster poke throws the body forward: 0.29 m from a 0.12 m
+            standoff walked the robot into the boxes).
         kick_apex_height: Swing-curve height parameter of the kicking step (lower than a
             normal step, so the foot meets the face low) [m].
         position_tolerance: Standoff position error at which the robot counts as there [m].
@@ -446,9 +446,9 @@ class ProbeConfig:
     """
 
     enabled: bool = False
-    standoff: float = 0.12
+    standoff: float = 0.20
     kick_depth: float = 0.06
-    max_reach: float = 0.15
+    max_reach: float = 0.22
     kick_apex_height: float = 0.12
     position_tolerance: float = 0.08
     dwell_steps: int = 4

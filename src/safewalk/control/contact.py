@@ -1,8 +1,7 @@
 """Contact-aware stepping near the boxes: a stage of the walking controller (on by default).
 
-After probing (but for the probing landing clip), every control tick, on the boxes as
-perceived (``safewalk.gait.footholds`` has the geometry; ``FootholdConfig`` the parameters and
-what was measured):
+After probing, every control tick, on the boxes as perceived (``safewalk.gait.footholds`` has
+the geometry; ``FootholdConfig`` the parameters and what was measured):
 
 * **speed cap** — the safety planner's speed along the heading is capped by the clear path
   ahead of the planned foot lanes (:meth:`BoxContact.forward_cap`), so the plan stops where the
@@ -14,8 +13,7 @@ what was measured):
 * **push model** — while the swing foot touches a pushable box, its slide force μ m̂ g enters
   the H-LIP's pre-impact prediction (:meth:`BoxContact.push_acceleration`);
 * **landing clip** (an ablation, measured harmful) — landing points moved out of the boxes'
-  grown footprints (:meth:`BoxContact.clear_landing`); while probing (``clip_probing``), every
-  landing, so that the feet do not strike a face they stand at.
+  grown footprints (:meth:`BoxContact.clear_landing`).
 
 Pure Python on perceived poses and the controller's own estimates; MuJoCo-free.
 """
@@ -200,25 +198,20 @@ class BoxContact:
         return (-cfg.push_force_gain * force / self.robot_mass, 0.0)
 
     def clear_landing(self, step: StepPlan, pivot: NDArray[np.float64],
-                      pivot_to_point: NDArray[np.float64], swing_start: NDArray[np.float64],
-                      push: bool = True) -> StepPlan:
-        """The step with its landing point moved out of the boxes' footprints.
-
-        After probing with ``clip_landing``; while probing with ``clip_probing`` (then
-        ``push`` is False: no box may be landed in).
+                      pivot_to_point: NDArray[np.float64],
+                      swing_start: NDArray[np.float64]) -> StepPlan:
+        """The step with its landing point moved out of the boxes' footprints (``clip_landing``).
 
         Args:
             step: The stepping law's step from the stance pivot, heading frame [m].
             pivot: The stance pivot, world (≥ 2,) [m].
             pivot_to_point: The swing foot's pivot-to-tracked-point offset, heading frame [m].
             swing_start: The swing's lift-off point, world (≥ 2,) [m].
-            push: Whether a pushable box's footprint may be entered by ``push_depth``.
         """
         frame = self.frame
         local = np.array([step.x + pivot_to_point[0], step.y + pivot_to_point[1]])
         target = pivot[:2] + frame.to_world(local)
-        pushable = self.pushable() if push else [False] * len(self.footprints)
-        landing = self.guard.land(swing_start, target, self.footprints, pushable)
+        landing = self.guard.land(swing_start, target, self.footprints, self.pushable())
         if landing.box < 0:
             return step
         cleared = frame.to_local(np.array([landing.x, landing.y]) - pivot[:2]) - pivot_to_point

@@ -315,12 +315,6 @@ class WalkingController:
         if box_contact is not None and box_contact.config.clip_landing:
             step = box_contact.clear_landing(step, pivot, robot.pivot_to_point[swing],
                                              gait.swing_start)
-        elif (self.behaviour.probing and self.box_contact is not None
-              and self.box_contact.config.clip_probing and command.boxes is not None):
-            # Probing: the boxes the probe perceived this tick, not a second observation.
-            self.box_contact.perceive(command.boxes)
-            step = self.box_contact.clear_landing(step, pivot, robot.pivot_to_point[swing],
-                                                  gait.swing_start, push=False)
         reference = gait.swing_reference(frame, pivot, (step.x, step.y),
                                          robot.pivot_to_point[swing])
         self._set_targets(self.wbc.single_support(stance, reference))
