@@ -1,9 +1,9 @@
-"""The summary: the contacts named before a fall; the heading error while pushing."""
+"""The summary: the contacts named before a fall, its cause; the heading error while pushing."""
 
 import numpy as np
 import pytest
 
-from safewalk.runner.summary import PUSH_SETTLE_S, status_detail, yaw_error_pushing
+from safewalk.runner.summary import PUSH_SETTLE_S, fall_cause, status_detail, yaw_error_pushing
 from safewalk.world.contacts import ContactEvent
 
 
@@ -46,3 +46,15 @@ def test_yaw_error_while_pushing_spans_the_navigation_contacts_and_the_settling_
     assert out["rms_rad"] == pytest.approx(float(np.sqrt(np.mean(inside ** 2))))
     assert out["samples"] == inside.size
     assert yaw_error_pushing(times, errors, [_event(1.0, 1.5, "probing")]) is None
+
+
+def test_the_fall_cause_names_the_boxes_touched_and_whether_a_leg_struck():
+    contacts = [event(1.0, 1.1), event(9.0, 9.2, "right-tarsus", "stance"), event(9.5, 9.6)]
+    summary = dict(_summary(contacts), fell=True)
+    cause = fall_cause(summary, 10.0, probing=False)
+    assert cause == {"phase": "navigation", "boxes": {"light": 11.0}, "struck_by": "leg"}
+    feet = fall_cause(dict(summary, contacts=[event(9.5, 9.6)]), 10.0, probing=True)
+    assert feet == {"phase": "probing", "boxes": {"light": 5.5}, "struck_by": "foot"}
+    alone = fall_cause(dict(summary, contacts=[event(1.0, 1.1)]), 10.0, probing=False)
+    assert alone == {"phase": "navigation", "boxes": {}, "struck_by": None}
+    assert fall_cause(dict(summary, fell=False), 10.0, probing=False) is None

@@ -1,11 +1,12 @@
-"""The sweep report: Wilson intervals, and a summary that is a pure function of the records."""
+"""The sweep report: Wilson intervals, a pure function of the records, falls by cause."""
 
+import json
 import random
 
 import pytest
 from scipy.stats import binomtest
 
-from safewalk.experiments.sweep import summarize, wilson_interval
+from safewalk.experiments.sweep import EPISODES_FILE, summarize, wilson_interval, write_report
 
 
 def test_wilson_interval_known_values():
@@ -118,3 +119,24 @@ def test_yaw_error_while_pushing_is_averaged_over_the_episodes_that_pushed_and_s
     assert yaw["rms_rad"]["mean"] == pytest.approx(0.125)
     alone = summarize([untouched])["methods"]["cbf-dob"]["yaw_error_pushing"]
     assert alone == {"max_rad": None, "rms_rad": None}
+
+
+def test_falls_are_counted_by_their_cause_from_the_contact_truth(tmp_path):
+    def fallen(episode, cause):
+        return dict(record(episode, "cbf", reached=False, fell=True), fall_cause=cause)
+
+    records = [
+        fallen(0, {"phase": "probing", "boxes": {"heavy": 30.0}, "struck_by": "foot"}),
+        fallen(1, {"phase": "navigation", "boxes": {"heavy": 9.0, "light": 5.0},
+                   "struck_by": "leg"}),
+        fallen(2, {"phase": "navigation", "boxes": {"light": 5.0}, "struck_by": "leg"}),
+        fallen(3, {"phase": "navigation", "boxes": {}, "struck_by": None}),
+        record(4, "cbf", reached=False, fell=True),  # an older record: no fall_cause
+        record(5, "cbf", reached=True),
+    ]
+    (tmp_path / EPISODES_FILE).write_text("".join(json.dumps(r) + "\n" for r in records))
+    report = write_report(tmp_path)
+    assert report["methods"]["cbf"]["fall_causes"] == {
+        "probing": 1, "heavier_box": 1, "other_box": 1, "no_contact": 1, "unclassified": 1,
+        "leg_struck": 2}
+    assert "| cbf | 5 | 1 | 1 | 1 | 1 | 1 | 2 |" in (tmp_path / "report.md").read_text()

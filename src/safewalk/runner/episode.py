@@ -39,7 +39,7 @@ from safewalk.faults import ControlFault, all_finite, max_abs
 from safewalk.kernel_types import B1, I1_32_ANY, I8
 from safewalk.methods import method_spec
 from safewalk.runner.metrics import LOG_RATE_HZ, EpisodeAccount
-from safewalk.runner.summary import build_summary, status_detail, warnings
+from safewalk.runner.summary import build_summary, fall_cause, status_detail, warnings
 from safewalk.safety.cbf import SegmentBarrier, footprint_radius, margin_for_extent
 from safewalk.scenario import Scenario
 from safewalk.world.scene import BoxSpec, Scene, build_scene
@@ -274,6 +274,8 @@ class Episode:
                                 self._barrier_threshold, self._box_radii, detour)
         summary["status_detail"] = status_detail(status, reason, fault, float(d.time), summary,
                                                  [w.name for w in scenario.walls])
+        summary["fall_cause"] = fall_cause(summary, float(d.time), ctrl.record is not None
+                                           and ctrl.record.probing)
         summary["fault"] = fault
         probe = ctrl.behaviour.probe
         abandoned = [self.scene.box_names[i] for i in (probe.abandoned if probe else ())]

@@ -211,6 +211,36 @@ def _fall_contacts(summary: dict[str, Any], t: float) -> str:
     return "; before it: " + ", ".join(parts)
 
 
+def fall_cause(summary: dict[str, Any], t: float, probing: bool) -> dict[str, Any] | None:
+    """What the robot touched in the ``FALL_CONTACT_WINDOW_S`` before a fall at ``t`` [s].
+
+    Contact truth (for metrics only), so a sweep can count falls by cause without a replay:
+    a fall while probing, after a box was touched, or with no box in contact.
+
+    Args:
+        summary: The episode summary (``fell``, ``contacts``).
+        t: When the episode ended [s].
+        probing: Whether the controller was still probing then.
+
+    Returns:
+        None unless the episode fell; else ``phase`` (``probing`` or ``navigation``),
+        ``boxes`` (each box touched in the window: the impulse of its events [N·s]) and
+        ``struck_by``: ``leg`` when a robot body other than a foot touched a box in the window,
+        ``foot`` when only the feet did, None when nothing did.
+    """
+    if not summary["fell"]:
+        return None
+    recent = [e for e in summary["contacts"] if e["end_s"] >= t - FALL_CONTACT_WINDOW_S]
+    boxes: dict[str, float] = {}
+    for e in recent:
+        boxes[e["box"]] = round(boxes.get(e["box"], 0.0) + e["impulse_ns"], 3)
+    struck_by = None
+    if recent:
+        struck_by = "foot" if all(e["body"].endswith("foot") for e in recent) else "leg"
+    return {"phase": "probing" if probing else "navigation", "boxes": boxes,
+            "struck_by": struck_by}
+
+
 def warnings(account: EpisodeAccount, report: InteractionReport | None,
              box_names: tuple[str, ...]) -> list[str]:
     """What degraded the run without ending it, one line each."""

@@ -120,6 +120,35 @@ def _hard_names(record: Mapping[str, Any]) -> list[str]:
     return sorted(names)
 
 
+FALL_CAUSES = ("probing", "heavier_box", "other_box", "no_contact", "unclassified")
+"""The fall causes the report counts, from each record's ``fall_cause`` (contact truth)."""
+
+
+def _fall_causes(records: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """Falls per cause, and ``leg_struck``: the falls where a leg, not a foot, touched a box.
+
+    ``probing``: fell while probing; else ``heavier_box`` when the heavier box was touched in
+    the 2 s before, ``other_box`` when only another was, ``no_contact`` when none was;
+    ``unclassified`` for a record without ``fall_cause`` (written before it existed).
+    """
+    counts = dict.fromkeys((*FALL_CAUSES, "leg_struck"), 0)
+    for r in records:
+        if not r.get("fell"):
+            continue
+        cause = r.get("fall_cause")
+        if cause is None:
+            key = "unclassified"
+        elif cause["phase"] == "probing":
+            key = "probing"
+        elif not cause["boxes"]:
+            key = "no_contact"
+        else:
+            key = "heavier_box" if r["params"].get("heavier") in cause["boxes"] else "other_box"
+        counts[key] += 1
+        counts["leg_struck"] += cause is not None and cause["struck_by"] == "leg"
+    return counts
+
+
 def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     violations, orders, times, touched, hard = [], [], [], [], []
     yaw_max, yaw_rms = [], []
@@ -150,6 +179,7 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "statuses": dict(sorted(Counter(str(r.get("status")) for r in records).items())),
         "success": _rate([bool(r.get("reached_goal")) for r in records]),
         "fall": _rate([bool(r.get("fell")) for r in records]),
+        "fall_causes": _fall_causes(records),
         "primary_cbf_violation": _rate(violations),
         "hard_barrier_violation": _rate(hard),
         "mass_order_accuracy": _rate(orders),
@@ -198,7 +228,8 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
 
     Returns:
         ``episodes`` (count), ``methods`` (per method: ``episodes``, ``statuses``, ``success``,
-        ``fall``, ``primary_cbf_violation`` (min h of the heavier box < 0),
+        ``fall``, ``fall_causes`` (falls per cause, :func:`_fall_causes`),
+        ``primary_cbf_violation`` (min h of the heavier box < 0),
         ``hard_barrier_violation`` (min h < 0 for the heavier box, a wall or a box held hard),
         ``mass_order_accuracy`` (first of ``priority`` is the heavier box),
         ``median_time_to_goal_s`` of the successes, ``heavier_touched_after_probing`` (a
@@ -264,6 +295,15 @@ def _markdown(report: Mapping[str, Any]) -> str:
     lines += ["", "Statuses: " + "; ".join(
         f"{m}: " + ", ".join(f"{k} {v}" for k, v in s["statuses"].items())
         for m, s in report["methods"].items()), ""]
+    lines += ["## Falls by cause (contact truth, the 2 s before the fall)", "",
+              "| method | falls | while probing | heavier box touched | another box only "
+              "| no box contact | unclassified | a leg struck a box |",
+              "|---|---|---|---|---|---|---|---|"]
+    for method, s in report["methods"].items():
+        causes = s["fall_causes"]
+        lines.append(f"| {method} | {s['fall']['count'] if s['fall'] else 0} | "
+                     + " | ".join(str(causes[k]) for k in (*FALL_CAUSES, "leg_struck")) + " |")
+    lines.append("")
     lines += ["## Heading error while pushing (episodes that pushed and stayed up)", "",
               "| method | pushed | mean of the largest heading error [rad] | mean RMS [rad] |",
               "|---|---|---|---|"]
@@ -343,7 +383,7 @@ def _plot(binned: Mapping[str, Any], xlabel: str) -> bytes:
 
 
 def write_report(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """Write ``report.json``, ``report.md`` and the two plots from ``episodes.jsonl``.
+    """Write ``report.json``, ``report.md`` and the plots from ``episodes.jsonl``.
 
     Args:
         out_dir: The sweep's output directory.
