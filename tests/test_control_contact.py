@@ -117,3 +117,11 @@ def test_clear_landing_moves_the_step_back_to_the_face():
     step = StepPlan(0.9, 0.0, (0.0, 0.0))
     cleared = contact.clear_landing(step, np.zeros(2), np.zeros(2), np.zeros(3))
     assert cleared.blocked_by == 1 and cleared.x == pytest.approx(0.72)
+
+
+def test_a_pushable_box_may_be_landed_in_by_the_push_depth():
+    contact = stage([(5.0, 5.0), (1.0, 0.0)], order=(0, 1), clip_landing=True)  # box 1 pushable
+    step = StepPlan(0.9, 0.0, (0.0, 0.0))
+    pushed = contact.clear_landing(step, np.zeros(2), np.zeros(2), np.zeros(3))
+    assert pushed.blocked_by == 1
+    assert pushed.x == pytest.approx(0.72 + contact.config.push_depth)

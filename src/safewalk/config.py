@@ -319,10 +319,10 @@ class RatesConfig:
 class FootholdConfig:
     """Contact-aware stepping near the boxes (``safewalk.gait.footholds``).
 
-    Only for ``cbf`` and ``cbf-dob``, after probing. On by default
-    as a speed cap: the plan slows before the feet meet a box, stops at one it may not push and
-    pushes the others at ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob``
-    fell in 4 of 20 without it, in 1 with it). The pokes stop falls but push too slowly: off.
+    Only for ``cbf`` and ``cbf-dob``, after probing. On by default as a speed cap: the plan
+    slows before the feet meet a box, stops at one it may not push and pushes the others at
+    ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob`` fell in 4 of 20
+    without it, in 1 with it). The pokes stop falls but push too slowly: off.
 
     Attributes:
         enabled: Turn the stage on.
