@@ -1,4 +1,4 @@
-"""Scenario texts and helpers shared by the test_scenario_* files."""
+"""Scenario texts and helpers shared by the test_scenario_* files and the one-box runs."""
 
 from pathlib import Path
 
@@ -20,6 +20,23 @@ position = {position}
 size = [0.3, 0.3, 0.3]
 mass_kg = 5.0
 friction = 0.5
+"""
+
+
+def one_box(duration_s: float, goal: tuple[float, float], position: tuple[float, float],
+            mass_kg: float, friction: float) -> str:
+    """A scenario starting at the origin with one 0.3 m cube named "box"."""
+    return f"""
+name = "one_box"
+duration_s = {duration_s}
+start = [0.0, 0.0]
+goal = [{goal[0]}, {goal[1]}]
+[[obstacles]]
+name = "box"
+position = [{position[0]}, {position[1]}]
+size = [0.3, 0.3, 0.3]
+mass_kg = {mass_kg}
+friction = {friction}
 """
 
 

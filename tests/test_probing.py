@@ -12,6 +12,7 @@ from safewalk.cli import main
 from safewalk.control.walking import WalkingController
 from safewalk.runner import Episode
 from safewalk.scenario import load_scenario
+from scenario_files import one_box
 
 # MuJoCo's ground truth that only metrics and tests may read: the contact list and forces,
 # constraint and external forces, and the model's masses and inertias (the boxes' among them).
@@ -117,18 +118,7 @@ def test_contact_truth_names_the_kicking_feet(probed):
 
 # A box no kick slides (29 kg at μ 0.47: 134 N), the first box of a stress draw that fell with
 # the old 0.12 m standoff: its braking steps and the later swings struck the face it stood at.
-UNMOVABLE = """
-name = "unmovable"
-duration_s = 11.0
-start = [0.0, 0.0]
-goal = [3.2, 0.0]
-[[obstacles]]
-name = "box"
-position = [0.97, 0.42]
-size = [0.3, 0.3, 0.3]
-mass_kg = 29.0
-friction = 0.47
-"""
+UNMOVABLE = one_box(11.0, (3.2, 0.0), (0.97, 0.42), mass_kg=29.0, friction=0.47)
 
 
 def test_probing_a_box_it_cannot_slide_touches_it_only_with_the_kick(tmp_path):

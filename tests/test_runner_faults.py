@@ -19,6 +19,7 @@ from safewalk.runner import Episode
 from safewalk.safety.planner import SafetyPlanner
 from safewalk.scenario import load_scenario
 from safewalk.world.perception import BoxObserver
+from scenario_files import one_box
 
 FAULT_TIME = 1.0  # sim time at which a fault is injected [s]; walking has begun by then
 
@@ -195,18 +196,7 @@ def test_unsolvable_qp_degrades_to_the_brake(monkeypatch, caplog, probing_done):
     assert warning[0] in lines
 
 
-ONE_BOX = """
-name = "one_box"
-duration_s = 8.0
-start = [0.0, 0.0]
-goal = [2.0, 0.0]
-[[obstacles]]
-name = "box"
-position = [0.8, 0.25]
-size = [0.3, 0.3, 0.3]
-mass_kg = 5.0
-friction = 0.5
-"""
+ONE_BOX = one_box(8.0, (2.0, 0.0), (0.8, 0.25), mass_kg=5.0, friction=0.5)
 
 
 def test_estimator_without_usable_samples_degrades(monkeypatch, caplog, tmp_path):
