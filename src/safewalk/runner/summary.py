@@ -195,6 +195,11 @@ FALL_CONTACT_WINDOW_S = 2.0
 """How long before a fall a robot–box contact is named in its status detail [s]."""
 
 
+def _recent_contacts(summary: dict[str, Any], t: float) -> list[dict[str, Any]]:
+    """The contact events of ``summary`` that ended within ``FALL_CONTACT_WINDOW_S`` of ``t``."""
+    return [e for e in summary["contacts"] if e["end_s"] >= t - FALL_CONTACT_WINDOW_S]
+
+
 def _fall_contacts(summary: dict[str, Any], t: float) -> str:
     """The robot–box contacts of the last ``FALL_CONTACT_WINDOW_S`` before a fall at ``t``.
 
@@ -202,7 +207,7 @@ def _fall_contacts(summary: dict[str, Any], t: float) -> str:
     """
     if not summary["contact_impulse_ns"]:
         return ""  # no boxes
-    recent = [e for e in summary["contacts"] if e["end_s"] >= t - FALL_CONTACT_WINDOW_S]
+    recent = _recent_contacts(summary, t)
     if not recent:
         return f"; no robot-box contact in the {FALL_CONTACT_WINDOW_S:g} s before"
     parts = [f"{e['leg_role'] + ' ' if e['leg_role'] else ''}{e['body']} on '{e['box']}' "
@@ -230,7 +235,7 @@ def fall_cause(summary: dict[str, Any], t: float, probing: bool) -> dict[str, An
     """
     if not summary["fell"]:
         return None
-    recent = [e for e in summary["contacts"] if e["end_s"] >= t - FALL_CONTACT_WINDOW_S]
+    recent = _recent_contacts(summary, t)
     boxes: dict[str, float] = {}
     for e in recent:
         boxes[e["box"]] = round(boxes.get(e["box"], 0.0) + e["impulse_ns"], 3)
