@@ -11,12 +11,23 @@ from safewalk.gait.hlip import HlipModel
 from safewalk.gait.scheduler import (
     STAND_SETTLE_S,
     GaitScheduler,
+    capture_point,
     left_share,
     support_excess,
 )
 from safewalk.geometry import HeadingFrame
 
 FEET = np.array([[0.0, 0.15], [0.0, -0.15]])  # left, right pivots [m]
+
+
+def test_the_capture_point_is_where_the_lip_comes_to_rest_over_its_pivot():
+    # x(t) = x0 cosh λt + v0/λ sinh λt about a pivot at ξ: it tends to ξ only if x0 + v0/λ = ξ.
+    lam = 3.2
+    xi = capture_point(np.array([0.1, -0.2, 0.9]), np.array([0.64, 0.32, 0.5]), lam)
+    np.testing.assert_allclose(xi, [0.1 + 0.2, -0.2 + 0.1])
+    t = np.linspace(0.0, 3.0, 7)
+    x = (0.1 - xi[0]) * np.cosh(lam * t) + 0.64 / lam * np.sinh(lam * t)
+    np.testing.assert_allclose(x, (0.1 - xi[0]) * np.exp(-lam * t), atol=1e-12)
 
 
 def test_support_is_the_band_between_the_feet_and_along_their_soles():

@@ -7,10 +7,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from safewalk.behaviour.command import REST
+from safewalk.behaviour.command import REST, VelocityCommand
 from safewalk.control.record import GaitSnapshot, TickRecord
 from safewalk.gait.stepping import StepPlan
-from safewalk.runner.metrics import EpisodeAccount, step_metrics_nb
+from safewalk.runner.metrics import TRACKING_NEAR_M, EpisodeAccount, step_metrics_nb
+from safewalk.safety.filters.base import FilterResult
+from safewalk.safety.planner import PlannerStep
 from safewalk.world.scene import BoxSpec, build_scene
 
 
@@ -51,11 +53,18 @@ def scene():
                         BoxSpec("b", (2.0, 1.0), 0.0, (0.3, 0.3, 0.3), 5.0, 0.5)])
 
 
-def record(step_count, probing, dob=None):
+def record(step_count, probing, dob=None, plan_at=None):
     gait = GaitSnapshot("walk", 0, step_count, np.array([0.1 * step_count, 0.0]),
                         np.array([float(step_count), 0.5]), None)
     step = StepPlan(0.1, 0.0, (0.02 * step_count, -0.01)) if dob is not None else None
-    return TickRecord(0.0, 0.0, gait, np.zeros(3), REST, step, None, None, dob, probing, None)
+    command = REST
+    if plan_at is not None:
+        zero = np.zeros(2)
+        plan = PlannerStep(zero, np.array(plan_at, float), zero, zero,
+                           FilterResult(zero, "ok", (0.0,), (), (False,)), np.zeros(2), ((0, 1),),
+                           np.zeros(0))
+        command = VelocityCommand(zero, "goal", plan, None, None, None)
+    return TickRecord(0.0, 0.0, gait, np.zeros(3), command, step, None, None, dob, probing, None)
 
 
 def account_for(scene, tolerance=5.0):
@@ -98,6 +107,28 @@ def test_barrier_minima_follow_the_pelvis_every_step_per_phase(scene):
     assert metrics.min_h["a"] == pytest.approx(0.8 ** 2 - 0.5)
     assert list(metrics.min_h) == ["a", "b"]
     assert metrics.min_h["b"] == pytest.approx(0.8 ** 2 + 1.0 - 0.5)
+
+
+def test_the_tracking_lag_is_how_much_nearer_the_pelvis_stands_than_the_plan(scene):
+    account, data = account_for(scene)
+    tau = np.zeros(scene.model.nu)
+    a, b = (data.xpos[body, :2].copy() for body in scene.box_bodies)
+    keep_out = math.sqrt(0.5)  # the barrier threshold r² + ζ of account_for [m]
+    near = keep_out + TRACKING_NEAR_M
+    # (probing, pelvis distance to a, plan distance to a); the plan in line beyond the pelvis.
+    samples = [(True, 0.8, 1.3),               # probing: not sampled
+               (False, near + 0.01, near + 0.4),  # too far from a: not sampled
+               (False, 0.8, 0.9),              # 0.1 m nearer than the plan
+               (False, 0.75, 0.7)]             # the pelvis behind the plan: −0.05
+    for tick, (probing, pelvis, plan) in enumerate(samples, start=1):
+        data.qpos[0:2] = a - [pelvis, 0.0]
+        account.update(tick, 1, record(0, probing, plan_at=a - [plan, 0.0]), tau, False,
+                       np.zeros(3))
+    lag = account.metrics.max_tracking_lag
+    assert lag["a"] == pytest.approx(0.1)
+    # Box b, 1 m to the side of a: the pelvis never came within its near radius.
+    assert min(math.dist(a - [d, 0.0], b) for _, d, _ in samples) > near
+    assert lag["b"] == -math.inf
 
 
 def test_the_goal_is_reached_at_the_tolerance_and_not_beyond(scene):

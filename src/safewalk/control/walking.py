@@ -48,6 +48,7 @@ from safewalk.gait.scheduler import (
     STAND_STAGGER_MAX,
     STEP_OUT_SPEED,
     GaitScheduler,
+    capture_point,
     left_share,
     support_excess,
 )
@@ -204,9 +205,8 @@ class WalkingController:
             self._start_swing()
 
     def _capture_point(self) -> np.ndarray:
-        """ξ = c + ċ / λ of the H-LIP, world x, y [m]."""
-        robot = self.robot
-        return robot.com[:2] + robot.com_velocity[:2] / self.stepping.model.lam
+        """The robot's capture point ξ, world x, y [m]."""
+        return capture_point(self.robot.com, self.robot.com_velocity, self.stepping.model.lam)
 
     def _stand_tick(self) -> bool:
         """Standing: hold the COM over the feet; whether the robot must step this tick.
@@ -233,9 +233,8 @@ class WalkingController:
             self._stand_after_step = gait.state.step_count + RECOVERY_STEPS
             self._start_swing()
             return True
-        lam = self.stepping.model.lam
-        share = left_share(capture, reference.com[:2] + reference.com_velocity[:2] / lam,
-                           robot.pivot, STAND_DCM_GAIN)
+        target = capture_point(reference.com, reference.com_velocity, self.stepping.model.lam)
+        share = left_share(capture, target, robot.pivot, STAND_DCM_GAIN)
         self._set_targets(self.wbc.double_support(reference.com, reference.com_velocity, share))
         return False
 

@@ -125,6 +125,18 @@ class GaitState:
         return 1 - self.stance
 
 
+def capture_point(com: NDArray[np.float64], com_velocity: NDArray[np.float64],
+                  lam: float) -> NDArray[np.float64]:
+    """The LIP's capture point ξ = c + ċ / λ, world x, y [m].
+
+    Args:
+        com: COM position c, world (≥ 2) [m].
+        com_velocity: COM velocity ċ, world (≥ 2) [m/s].
+        lam: λ = √(g / z0) of the H-LIP [1/s].
+    """
+    return com[:2] + com_velocity[:2] / lam
+
+
 def support_excess(frame: HeadingFrame, capture_point: NDArray[np.float64],
                    pivots: NDArray[np.float64], sole_reach: float) -> float:
     """How far the capture point lies outside the support of two feet down [m], < 0 inside.

@@ -39,6 +39,9 @@ LOG_KEYS = ("t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque",
             "boxes", "probe_box", "h", "clearance", "planner", "h_planner", "filter_status",
             "slack", "priority", "dob_correction", "dob_estimate")
 """The series of ``log.npz``, one row per log tick."""
+TRACKING_NEAR_M = 0.25
+"""How near its keep-out circle the pelvis must be for a tracking-lag sample [m] (the margin
+study's ``near``)."""
 _NAVIGATION, _PROBING = 0, 1
 """Rows of `EpisodeMetrics.true_min_h`."""
 # Relative slack of the scalar pre-test of the goal distance: far above the few ulps by which
@@ -118,10 +121,14 @@ class EpisodeMetrics:
     Per box name: ``min_h`` (barrier at the true pelvis after probing), ``min_h_probing``
     (during probing, when touching the boxes is the point), ``min_h_planner`` (at the safety
     planner's state), ``min_clearance`` and ``min_clearance_probing`` (the robot's true gap to
-    each box's circumscribed cylinder). The first two are kept per box in ``true_min_h``
-    (rows `_NAVIGATION`, `_PROBING`), which `step_metrics_nb` updates every control tick.
-    The walls' barriers and clearances are in the same dicts under their names (their minima
-    of the true barrier in ``wall_min_h``, same rows).
+    each box's circumscribed cylinder), ``max_tracking_lag`` (after probing, the largest
+    ‖φ − B‖ − ‖p − B‖, how much nearer box B the true pelvis p stood than the planner state
+    φ, over the planner ticks with the pelvis within `TRACKING_NEAR_M` of the true barrier's
+    zero level: what ``safety.margin.fit_margin`` bounds by the tracking margin e). The first
+    two are kept per box in ``true_min_h`` (rows `_NAVIGATION`, `_PROBING`), which
+    `step_metrics_nb` updates every control tick. The walls' barriers and clearances are in
+    the same dicts under their names (their minima of the true barrier in ``wall_min_h``,
+    same rows).
     """
 
     nu: int
@@ -138,6 +145,7 @@ class EpisodeMetrics:
     min_h_planner: dict[str, float] = field(init=False)
     min_clearance: dict[str, float] = field(init=False)
     min_clearance_probing: dict[str, float] = field(init=False)
+    max_tracking_lag: dict[str, float] = field(init=False)
     filter_status: dict[str, int] = field(default_factory=dict)
     first_fallback_s: float | None = None
     max_slack: float = 0.0
@@ -152,6 +160,7 @@ class EpisodeMetrics:
         self.wall_min_h = np.full((2, len(self.wall_names)), math.inf)
         for key in ("min_h_planner", "min_clearance", "min_clearance_probing"):
             setattr(self, key, dict.fromkeys(self.box_names + self.wall_names, math.inf))
+        self.max_tracking_lag = dict.fromkeys(self.box_names, -math.inf)
 
     def _by_name(self, row: int) -> dict[str, float]:
         return (dict(zip(self.box_names, self.true_min_h[row].tolist(), strict=True))
@@ -225,6 +234,9 @@ class EpisodeAccount:
         self._box_radii = np.array(box_radii, dtype=float)
         self._box_heights = np.array(box_heights, dtype=float)
         self._h = np.zeros(len(scene.box_bodies))  # barrier of each box at this step [m²]
+        # Pelvis distance to each box within which its tracking lag is sampled [m].
+        self._near_radii = [math.sqrt(threshold) + TRACKING_NEAR_M
+                            for threshold in barrier_thresholds]
         self._goal = np.array(goal, dtype=float)
         # Squared distance beyond which the goal is surely not within the tolerance.
         self._near_goal_sq = (goal_tolerance * (1.0 + _GOAL_SLACK)) ** 2
@@ -296,6 +308,8 @@ class EpisodeAccount:
         plan = record.command.safety
         if plan is not None and plan is not self._plan:
             self._plan = plan
+            if not record.probing:
+                self._track_lag(plan.position)
             for name, h in zip(scene.box_names + metrics.wall_names,
                                plan.h.tolist() + plan.wall_h.tolist(), strict=True):
                 metrics.min_h_planner[name] = min(metrics.min_h_planner[name], h)
@@ -317,6 +331,19 @@ class EpisodeAccount:
                                        interaction.force_imp.copy(),
                                        interaction.force_paper.copy(),
                                        interaction.force_id.copy()))
+
+    def _track_lag(self, phi: NDArray[np.float64]) -> None:
+        """Update ``max_tracking_lag`` from the planner state φ and the true pelvis and boxes."""
+        px, py = float(self._qpos[0]), float(self._qpos[1])
+        lags = self.metrics.max_tracking_lag
+        for name, body, near in zip(self.scene.box_names, self.scene.box_bodies,
+                                    self._near_radii, strict=True):
+            bx, by = float(self._xpos[body, 0]), float(self._xpos[body, 1])
+            pelvis_distance = math.hypot(px - bx, py - by)
+            if pelvis_distance <= near:
+                lag = math.hypot(float(phi[0]) - bx, float(phi[1]) - by) - pelvis_distance
+                if lag > lags[name]:
+                    lags[name] = lag
 
     def _log(self, record: TickRecord, tau: NDArray[np.float64], push: NDArray[np.float64],
              probing: bool) -> None:

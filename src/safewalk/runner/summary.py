@@ -67,6 +67,7 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "min_h_planner": _finite(metrics.min_h_planner),
         "min_clearance_m": _finite(metrics.min_clearance),
         "min_clearance_probing_m": _finite(metrics.min_clearance_probing),
+        "max_tracking_lag_m": _finite(metrics.max_tracking_lag),
         "barrier_margins_m2": _barrier_margins(scene, box_radii, barrier_thresholds,
                                                composition),
         "safety_filter": composition.safety_filter,
