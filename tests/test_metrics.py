@@ -53,7 +53,7 @@ def scene():
                         BoxSpec("b", (2.0, 1.0), 0.0, (0.3, 0.3, 0.3), 5.0, 0.5)])
 
 
-def record(step_count, probing, dob=None, plan_at=None):
+def record(step_count, probing, dob=None, plan_at=None, plan_h=(0.0, 0.0)):
     gait = GaitSnapshot("walk", 0, step_count, np.array([0.1 * step_count, 0.0]),
                         np.array([float(step_count), 0.5]), None)
     step = StepPlan(0.1, 0.0, (0.02 * step_count, -0.01)) if dob is not None else None
@@ -61,8 +61,8 @@ def record(step_count, probing, dob=None, plan_at=None):
     if plan_at is not None:
         zero = np.zeros(2)
         plan = PlannerStep(zero, np.array(plan_at, float), zero, zero,
-                           FilterResult(zero, "ok", (0.0,), (), (False,)), np.zeros(2), ((0, 1),),
-                           np.zeros(0))
+                           FilterResult(zero, "ok", (0.0,), (), (False,)), np.array(plan_h),
+                           ((0, 1),), np.zeros(0))
         command = VelocityCommand(zero, "goal", plan, None, None, None)
     return TickRecord(0.0, 0.0, gait, np.zeros(3), command, step, None, None, dob, probing, None)
 
@@ -109,26 +109,28 @@ def test_barrier_minima_follow_the_pelvis_every_step_per_phase(scene):
     assert metrics.min_h["b"] == pytest.approx(0.8 ** 2 + 1.0 - 0.5)
 
 
-def test_the_tracking_lag_is_how_much_nearer_the_pelvis_stands_than_the_plan(scene):
+def test_the_tracking_lag_is_sampled_where_the_plan_rides_its_barrier(scene):
     account, data = account_for(scene)
     tau = np.zeros(scene.model.nu)
     a, b = (data.xpos[body, :2].copy() for body in scene.box_bodies)
-    keep_out = math.sqrt(0.5)  # the barrier threshold r² + ζ of account_for [m]
-    near = keep_out + TRACKING_NEAR_M
+    rho = 0.6  # the planner's keep-out radius about each box [m]
+
+    def h(distance):  # the planner's barrier at that distance from a box [m²]
+        return distance * distance - rho * rho
+
+    far_from_b = h(math.dist(a, b) + 1.0)
     # (probing, pelvis distance to a, plan distance to a); the plan in line beyond the pelvis.
-    samples = [(True, 0.8, 1.3),               # probing: not sampled
-               (False, near + 0.01, near + 0.4),  # too far from a: not sampled
-               (False, 0.8, 0.9),              # 0.1 m nearer than the plan
-               (False, 0.75, 0.7)]             # the pelvis behind the plan: −0.05
+    samples = [(True, 0.5, 0.6),                         # probing: not sampled
+               (False, 0.4, rho + TRACKING_NEAR_M + 0.01),  # the plan clear of its barrier
+               (False, 0.55, rho + 0.02),                  # 0.07 m nearer than the plan
+               (False, 0.65, rho + 0.03)]                  # the pelvis behind the plan
     for tick, (probing, pelvis, plan) in enumerate(samples, start=1):
         data.qpos[0:2] = a - [pelvis, 0.0]
-        account.update(tick, 1, record(0, probing, plan_at=a - [plan, 0.0]), tau, False,
-                       np.zeros(3))
+        account.update(tick, 1, record(0, probing, plan_at=a - [plan, 0.0],
+                                       plan_h=(h(plan), far_from_b)), tau, False, np.zeros(3))
     lag = account.metrics.max_tracking_lag
-    assert lag["a"] == pytest.approx(0.1)
-    # Box b, 1 m to the side of a: the pelvis never came within its near radius.
-    assert min(math.dist(a - [d, 0.0], b) for _, d, _ in samples) > near
-    assert lag["b"] == -math.inf
+    assert lag["a"] == pytest.approx(0.07)
+    assert lag["b"] == -math.inf  # its barrier never constrained the plan
 
 
 def test_the_goal_is_reached_at_the_tolerance_and_not_beyond(scene):

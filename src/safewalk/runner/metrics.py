@@ -39,9 +39,10 @@ LOG_KEYS = ("t", "pelvis", "yaw", "com", "stance", "desired_velocity", "torque",
             "boxes", "probe_box", "h", "clearance", "planner", "h_planner", "filter_status",
             "slack", "priority", "dob_correction", "dob_estimate")
 """The series of ``log.npz``, one row per log tick."""
-TRACKING_NEAR_M = 0.25
-"""How near its keep-out circle the pelvis must be for a tracking-lag sample [m] (the margin
-study's ``near``)."""
+TRACKING_NEAR_M = 0.05
+"""How near its keep-out circle the safety planner's state must be for a tracking-lag sample
+[m]: there the barrier constrains the plan, and a lag beyond the tracking margin breaks the
+true barrier."""
 _NAVIGATION, _PROBING = 0, 1
 """Rows of `EpisodeMetrics.true_min_h`."""
 # Relative slack of the scalar pre-test of the goal distance: far above the few ulps by which
@@ -123,8 +124,8 @@ class EpisodeMetrics:
     planner's state), ``min_clearance`` and ``min_clearance_probing`` (the robot's true gap to
     each box's circumscribed cylinder), ``max_tracking_lag`` (after probing, the largest
     ‖φ − B‖ − ‖p − B‖, how much nearer box B the true pelvis p stood than the planner state
-    φ, over the planner ticks with the pelvis within `TRACKING_NEAR_M` of the true barrier's
-    zero level: what ``safety.margin.fit_margin`` bounds by the tracking margin e). The first
+    φ, over the planner ticks with φ within `TRACKING_NEAR_M` of the planner barrier's zero
+    level: what ``safety.margin.fit_margin`` bounds by the tracking margin e). The first
     two are kept per box in ``true_min_h`` (rows `_NAVIGATION`, `_PROBING`), which
     `step_metrics_nb` updates every control tick. The walls' barriers and clearances are in
     the same dicts under their names (their minima of the true barrier in ``wall_min_h``,
@@ -234,9 +235,6 @@ class EpisodeAccount:
         self._box_radii = np.array(box_radii, dtype=float)
         self._box_heights = np.array(box_heights, dtype=float)
         self._h = np.zeros(len(scene.box_bodies))  # barrier of each box at this step [m²]
-        # Pelvis distance to each box within which its tracking lag is sampled [m].
-        self._near_radii = [math.sqrt(threshold) + TRACKING_NEAR_M
-                            for threshold in barrier_thresholds]
         self._goal = np.array(goal, dtype=float)
         # Squared distance beyond which the goal is surely not within the tolerance.
         self._near_goal_sq = (goal_tolerance * (1.0 + _GOAL_SLACK)) ** 2
@@ -309,7 +307,7 @@ class EpisodeAccount:
         if plan is not None and plan is not self._plan:
             self._plan = plan
             if not record.probing:
-                self._track_lag(plan.position)
+                self._track_lag(plan)
             for name, h in zip(scene.box_names + metrics.wall_names,
                                plan.h.tolist() + plan.wall_h.tolist(), strict=True):
                 metrics.min_h_planner[name] = min(metrics.min_h_planner[name], h)
@@ -332,16 +330,22 @@ class EpisodeAccount:
                                        interaction.force_paper.copy(),
                                        interaction.force_id.copy()))
 
-    def _track_lag(self, phi: NDArray[np.float64]) -> None:
-        """Update ``max_tracking_lag`` from the planner state φ and the true pelvis and boxes."""
+    def _track_lag(self, plan: PlannerStep) -> None:
+        """Update ``max_tracking_lag`` from a planner tick and the true pelvis and boxes.
+
+        The planner's keep-out radius ρ_i of box i follows from its barrier value at φ,
+        h_i = ‖φ − B_i‖² − ρ_i².
+        """
         px, py = float(self._qpos[0]), float(self._qpos[1])
+        phi_x, phi_y = float(plan.position[0]), float(plan.position[1])
         lags = self.metrics.max_tracking_lag
-        for name, body, near in zip(self.scene.box_names, self.scene.box_bodies,
-                                    self._near_radii, strict=True):
+        for name, body, h in zip(self.scene.box_names, self.scene.box_bodies, plan.h.tolist(),
+                                 strict=True):
             bx, by = float(self._xpos[body, 0]), float(self._xpos[body, 1])
-            pelvis_distance = math.hypot(px - bx, py - by)
-            if pelvis_distance <= near:
-                lag = math.hypot(float(phi[0]) - bx, float(phi[1]) - by) - pelvis_distance
+            plan_distance = math.hypot(phi_x - bx, phi_y - by)
+            keep_out_sq = plan_distance * plan_distance - h
+            if keep_out_sq > 0.0 and plan_distance - math.sqrt(keep_out_sq) <= TRACKING_NEAR_M:
+                lag = plan_distance - math.hypot(px - bx, py - by)
                 if lag > lags[name]:
                     lags[name] = lag
 
