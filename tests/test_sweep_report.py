@@ -100,6 +100,23 @@ def test_hard_barriers_are_the_heavier_box_the_walls_and_the_boxes_held_hard():
     assert stats["primary_cbf_violation"]["count"] == 0
 
 
+def test_the_heavier_box_lag_is_compared_with_each_records_own_tracking_margin():
+    # r = 0.2 m; reach d = 0.25 m; e = 0.05 m in the first records, 0.1 m in the last.
+    def lagged(episode, lag, e):
+        r = record(episode, "cbf", reached=True)
+        r["max_tracking_lag_m"] = {"heavy": lag, "light": 0.3}
+        r["barrier_margins_m2"] = {"heavy": {"radius_m": 0.2,
+                                             "zeta_planner": (0.45 + e) ** 2 - 0.04,
+                                             "zeta_robot": 0.45 ** 2 - 0.04}}
+        return r
+
+    no_sample = record(4, "cbf", reached=True)  # never rode the heavier box's barrier
+    records = [lagged(0, 0.04, 0.05), lagged(1, 0.06, 0.05), lagged(2, 0.08, 0.1),
+               lagged(3, 0.12, 0.1), no_sample]
+    stats = summarize(records)["methods"]["cbf"]["heavier_lag_beyond_margin"]
+    assert (stats["count"], stats["n"]) == (2, 4)
+
+
 def test_yaw_error_while_pushing_is_averaged_over_the_episodes_that_pushed_and_stood():
     from scipy.stats import t as student_t
 

@@ -136,7 +136,7 @@ _ROUTE_RANGES = {
     "sides": Range(3, 64), "hysteresis": Range(0.0, 10.0, "m"),
 }
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10),
-               "contact_reach": Range(0.0, 5.0, "m")}
+               "contact_reach": Range(0.0, 5.0, "m"), "max_correction": Range(0.0, 1.0, "m")}
 
 
 SteppingGain = Literal["lqr", "deadbeat"]
@@ -513,8 +513,7 @@ class SafetyConfig:
             planner's barriers use ζ_i = (r_i + d + e)² − r_i², so that h_i ≥ 0 for the
             planner keeps the real robot clear. Both d and e are found from data by
             ``safewalk margin``.
-        k_brake: Gain of the brake fallback u = −k_brake φ̇ when the primary is infeasible
-            [1/s].
+        k_brake: Gain of the brake fallback u = −k_brake φ̇ when the primary is infeasible [1/s].
         priority: Obstacle names, highest priority first, to use instead of the order learnt
             from the mass estimates (an ablation with known masses); empty: learnt. When set,
             it must name every obstacle once.
@@ -598,6 +597,7 @@ class DobConfig:
         contact_reach: With the box-contact stage, the correction acts only near a box (pelvis
             within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (paper). 0.3 on
             50 held-out paper draws: falls 6 → 8, heavier barrier broken 2 → 6 (design §5.16).
+        max_correction: Bound on the correction per plane, |u_dob| ≤ this [m].
     """
 
     kind: DobKind = "state"
@@ -606,6 +606,7 @@ class DobConfig:
     hold: DobHold = "velocity"
     step_input: DobStepInput = "measured"
     contact_reach: float = 0.0
+    max_correction: float = 1.0
 
     def __post_init__(self) -> None:
         for key, allowed in (("kind", DOB_KINDS), ("hold", DOB_HOLDS),

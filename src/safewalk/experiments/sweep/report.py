@@ -149,8 +149,23 @@ def _fall_causes(records: Sequence[Mapping[str, Any]]) -> dict[str, int]:
     return counts
 
 
+def _lag_beyond_margin(record: Mapping[str, Any], box: str) -> bool | None:
+    """Whether the pelvis lagged the plan toward ``box`` by more than the tracking margin.
+
+    e = √(r² + ζ_planner) − √(r² + ζ_robot), from the record's own barrier margins; None when
+    the record has no lag sample for the box.
+    """
+    lag = (record.get("max_tracking_lag_m") or {}).get(box)
+    margins = (record.get("barrier_margins_m2") or {}).get(box)
+    if lag is None or margins is None:
+        return None
+    r_sq = margins["radius_m"] ** 2
+    e = math.sqrt(r_sq + margins["zeta_planner"]) - math.sqrt(r_sq + margins["zeta_robot"])
+    return bool(lag > e)
+
+
 def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    violations, orders, times, touched, hard = [], [], [], [], []
+    violations, orders, times, touched, hard, lagged = [], [], [], [], [], []
     yaw_max, yaw_rms = [], []
     for r in records:
         heavier = r["params"]["heavier"]
@@ -158,6 +173,9 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         h = min_h.get(heavier)
         if heavier is not None and h is not None:
             violations.append(h < 0.0)
+        beyond = _lag_beyond_margin(r, heavier) if heavier is not None else None
+        if beyond is not None:
+            lagged.append(beyond)
         values = [min_h[name] for name in _hard_names(r) if min_h.get(name) is not None]
         if values:
             hard.append(min(values) < 0.0)
@@ -182,6 +200,7 @@ def _method_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "fall_causes": _fall_causes(records),
         "primary_cbf_violation": _rate(violations),
         "hard_barrier_violation": _rate(hard),
+        "heavier_lag_beyond_margin": _rate(lagged),
         "mass_order_accuracy": _rate(orders),
         "median_time_to_goal_s": statistics.median(times) if times else None,
         "heavier_touched_after_probing": _rate(touched),
@@ -231,6 +250,8 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         ``fall``, ``fall_causes`` (falls per cause, :func:`_fall_causes`),
         ``primary_cbf_violation`` (min h of the heavier box < 0),
         ``hard_barrier_violation`` (min h < 0 for the heavier box, a wall or a box held hard),
+        ``heavier_lag_beyond_margin`` (the heavier box's ``max_tracking_lag_m`` above the
+        record's tracking margin; over the records with a lag sample),
         ``mass_order_accuracy`` (first of ``priority`` is the heavier box),
         ``median_time_to_goal_s`` of the successes, ``heavier_touched_after_probing`` (a
         robot–box contact on the heavier box after probing, from the contact truth),
@@ -295,6 +316,10 @@ def _markdown(report: Mapping[str, Any]) -> str:
     lines += ["", "Statuses: " + "; ".join(
         f"{m}: " + ", ".join(f"{k} {v}" for k, v in s["statuses"].items())
         for m, s in report["methods"].items()), ""]
+    lines += ["Pelvis nearer the heavier box than the plan by more than the tracking margin, "
+              "where its barrier constrains the plan (`max_tracking_lag_m`): " + "; ".join(
+                  f"{m} {_percent(s['heavier_lag_beyond_margin'])}"
+                  for m, s in report["methods"].items()), ""]
     lines += ["## Falls by cause (contact truth, the 2 s before the fall)", "",
               "| method | falls | while probing | heavier box touched | another box only "
               "| no box contact | unclassified | a leg struck a box |",
