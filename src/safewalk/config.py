@@ -136,7 +136,7 @@ _ROUTE_RANGES = {
     "sides": Range(3, 64), "hysteresis": Range(0.0, 10.0, "m"),
 }
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10),
-               "contact_reach": Range(0.0, 5.0, "m"), "max_correction": Range(0.0, 1.0, "m")}
+               "contact_reach": Range(0.0, 5.0, "m")}
 
 
 SteppingGain = Literal["lqr", "deadbeat"]
@@ -597,7 +597,6 @@ class DobConfig:
         contact_reach: With the box-contact stage, the correction acts only near a box (pelvis
             within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (paper). 0.3 on
             50 held-out paper draws: falls 6 → 8, heavier barrier broken 2 → 6 (design §5.16).
-        max_correction: Bound on the correction per plane, |u_dob| ≤ this [m].
     """
 
     kind: DobKind = "state"
@@ -606,7 +605,6 @@ class DobConfig:
     hold: DobHold = "velocity"
     step_input: DobStepInput = "measured"
     contact_reach: float = 0.0
-    max_correction: float = 1.0
 
     def __post_init__(self) -> None:
         for key, allowed in (("kind", DOB_KINDS), ("hold", DOB_HOLDS),
