@@ -54,9 +54,24 @@ def test_forward_cap_is_a_one_sided_position_law_on_the_foot_lanes():
     assert caps[0] == pytest.approx(cfg.slow_gain * (0.42 + cfg.stop_depth))
     assert caps == sorted(caps, reverse=True) and caps[-1] == 0.0
     assert caps[-2] == pytest.approx(0.0, abs=1e-12)
-    # A lane that would only brush the box's side does not count.
-    assert stage([(1.0, W / 2 + 0.16)], order=(), forces=(10.0,)).forward_cap(
+    # A lane that would only brush the side of a box the feet may not push does not count.
+    assert stage([(1.0, W / 2 + 0.16)], order=(0,), forces=(10.0,)).forward_cap(
         np.array([0.5, 0.0])) == math.inf
+
+
+def test_a_lane_passing_near_a_pushable_box_side_counts_one_beside_the_primary_does_not():
+    # Lateral reach of a lane into a box: half size 0.15 + foot half width 0.02 − the overlap.
+    # A box the feet may push (order=()) counts from −push_overlap = 3 cm beside its side; the
+    # primary (order=(0,)) only once the foot would overlap its face by min_overlap = 4 cm.
+    def cap(offset, order):
+        return stage([(1.0, W / 2 + offset)], order=order, forces=(10.0,)).forward_cap(
+            np.array([0.5, 0.0]))
+
+    assert cap(0.15 + 0.02 + 0.02, order=()) < math.inf
+    assert cap(0.15 + 0.02 + 0.04, order=()) == math.inf
+    assert cap(0.15 + 0.02 + 0.02, order=(0,)) == math.inf
+    assert cap(0.15 + 0.02 - 0.03, order=(0,)) == math.inf
+    assert cap(0.15 + 0.02 - 0.05, order=(0,)) < math.inf
 
 
 def test_a_pushable_box_ahead_caps_the_plan_at_the_push_speed_the_primary_stops_it():

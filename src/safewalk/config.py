@@ -127,9 +127,8 @@ _FOOTHOLD_RANGES = {
     "stop_depth": Range(-0.5, 0.5, "m"), "push_force_gain": Range(0.0, 10.0),
     "contact_tolerance": Range(0.0, 0.5, "m"), "poke_trigger": Range(0.0, 1.0, "m"),
     "poke_interval_steps": Range(0, 100, "steps"), "min_overlap": Range(-0.5, 0.5, "m"),
-    "slow_horizon": Range(0.0, 5.0, "m"), "slow_gain": Range(0.0, 100.0, "1/s"),
-    "push_speed": Range(0.0, 2.0, "m/s"),
-}
+    "push_overlap": Range(-0.5, 0.5, "m"), "slow_horizon": Range(0.0, 5.0, "m"),
+    "slow_gain": Range(0.0, 100.0, "1/s"), "push_speed": Range(0.0, 2.0, "m/s")}
 _ROUTE_RANGES = {
     "stall_speed": Range(0.0, 1.0, "m/s"), "stall_time_s": Range(0.0, 60.0, "s"),
     "replan_hz": positive(100.0, "Hz"), "clearance": Range(0.0, 2.0, "m"),
@@ -321,8 +320,7 @@ class FootholdConfig:
 
     Only for ``cbf`` and ``cbf-dob``, after probing. On by default as a speed cap: the plan
     slows before the feet meet a box, stops at one it may not push and pushes the others at
-    ``push_speed`` (docs/design.md §5.14: paper draws, seed 0, ``cbf-dob`` fell in 4 of 20
-    without it, in 1 with it). The pokes stop falls but push too slowly: off.
+    ``push_speed`` (docs/design.md §5.14, §5.19). The pokes stop falls but push too slowly.
 
     Attributes:
         enabled: Turn the stage on.
@@ -333,8 +331,10 @@ class FootholdConfig:
             stops [m]; 0 stops it at the face (a box that may be pushed: ``push_speed``).
         push_speed: Where the box ending a lane may be pushed, the cap never falls below this:
             the walking feet push it at this speed along the heading [m/s]; 0: no floor.
-        min_overlap: A foot lane counts as blocked by a box only when the foot would overlap
-            the box's face by this much; a lighter brush of its side is left to the gait [m].
+        min_overlap: A foot lane counts as blocked by a box the feet may not push only when
+            the foot would overlap its face by this much; a brush of its side is left [m].
+        push_overlap: The same for a box they may push; negative: a foot passing that near its
+            side counts, since the gait sways the feet a few cm off the lanes (§5.19) [m].
         push_pokes: Push a box the plan has stopped at (any but the first in the barrier
             order) with pokes of the foot in its lane, the probe's kick aimed ``push_depth``
             past the near face.
@@ -360,6 +360,7 @@ class FootholdConfig:
     stop_depth: float = 0.0
     push_speed: float = 0.15
     min_overlap: float = 0.04
+    push_overlap: float = -0.03
     push_pokes: bool = False
     poke_trigger: float = 0.05
     poke_interval_steps: int = 2

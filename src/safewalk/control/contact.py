@@ -66,9 +66,10 @@ class BoxContact:
         self._priority = priority
         self._interaction = interaction
         self.footprints: list[Footprint] = []
-        # The same, grown laterally only as far as a foot would overlap a face by min_overlap:
-        # what blocks a foot lane (a brush of a box's side does not).
+        # The same, grown laterally by the foot's extent less min_overlap (a box the feet may
+        # not push) or push_overlap (one they may): what blocks a foot lane.
         self._lanes: list[Footprint] = []
+        self._push_lanes: list[Footprint] = []
         self._pending: KickRequest | None = None  # a push poke not begun yet
         self._next_poke_step = 0  # the step count from which another push poke may start
 
@@ -78,6 +79,8 @@ class BoxContact:
         self.footprints = guard.footprints(boxes.positions, boxes.half_sizes, boxes.yaws)
         self._lanes = guard.footprints(boxes.positions, boxes.half_sizes, boxes.yaws,
                                        side_overlap=self.config.min_overlap)
+        self._push_lanes = guard.footprints(boxes.positions, boxes.half_sizes, boxes.yaws,
+                                            side_overlap=self.config.push_overlap)
 
     def pushable(self) -> list[bool]:
         """Per box, whether the feet may push it: all but the first of the barrier order."""
@@ -93,12 +96,15 @@ class BoxContact:
         x, y = float(point[0]), float(point[1])
         return min((-inside_depth(x, y, f) for f in self.footprints), default=math.inf)
 
-    def _lane_free(self, x: float, y: float) -> tuple[tuple[float, int], tuple[float, int]]:
+    def _lane_free(self, x: float, y: float, pushable: Sequence[bool],
+                   ) -> tuple[tuple[float, int], tuple[float, int]]:
         """Clear path and blocking box of the left and right foot lanes of a pelvis at x, y."""
+        lanes = [push if may else hard for hard, push, may
+                 in zip(self._lanes, self._push_lanes, pushable, strict=True)]
         out = []
         for side in (self.half_width, -self.half_width):
             dx, dy = self.frame.world(0.0, side)
-            out.append(self.guard.free_distance(x + dx, y + dy, self._lanes,
+            out.append(self.guard.free_distance(x + dx, y + dy, lanes,
                                                 self.config.slow_horizon,
                                                 behind=BACK_OFF_REACH))
         return out[0], out[1]
@@ -108,8 +114,9 @@ class BoxContact:
 
         v_x ≤ k (d + d_stop), d the shorter clear path along the heading of the two foot lanes
         (W/2 either side of the planned pelvis ``position``, where the feet land) to a box's
-        footprint, a lane counting only when its foot would overlap the box's face by at least
-        ``min_overlap`` (negative once inside): a one-sided position law on the plan. The plan
+        footprint (negative once inside), a lane counting when its foot would overlap the box's
+        face by at least ``min_overlap``, or ``push_overlap`` for a box the feet may push
+        (negative: pass that near its side): a one-sided position law on the plan. The plan
         stops where the feet would land ``stop_depth`` into a box's footprint and goes on as a
         pushed box gives way; a lane ended by a box that may be pushed is capped at no less
         than ``push_speed`` (the feet push it at that speed). The pelvis follows the plan's
@@ -119,12 +126,12 @@ class BoxContact:
         if not self._lanes:
             return math.inf
         cfg = self.config
+        pushable = self.pushable()
         near = [(free, box) for free, box in self._lane_free(float(position[0]),
-                                                             float(position[1]))
+                                                             float(position[1]), pushable)
                 if free < cfg.slow_horizon]
         if not near:
             return math.inf
-        pushable = self.pushable()
         cap = math.inf
         for free, box in near:
             lane = max(cfg.slow_gain * (free + cfg.stop_depth), 0.0)
@@ -149,7 +156,7 @@ class BoxContact:
             pushable = self.pushable()
             best: tuple[float, int] | None = None
             for leg, (free, box) in zip((LEFT, RIGHT), self._lane_free(float(com[0]),
-                                                                       float(com[1])),
+                                                                       float(com[1]), pushable),
                                         strict=True):
                 if box >= 0 and pushable[box] and free < cfg.poke_trigger and (
                         best is None or free < best[0]):

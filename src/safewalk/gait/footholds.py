@@ -149,7 +149,7 @@ class FootholdGuard:
             side_overlap: If given, the box axis nearer the lateral direction is grown only
                 by the foot's extent less this overlap (no clearance): a foot lane then
                 meets the footprint only if the foot would overlap the box's face by at least
-                ``side_overlap`` [m], not when it would just brush its side.
+                ``side_overlap`` [m] (negative: come within −``side_overlap`` of its side).
         """
         cfg = self.config
         out = []
