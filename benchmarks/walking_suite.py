@@ -1,4 +1,4 @@
-"""The walking acceptance suite: goals in many directions, stepping in place, speeds, pushes.
+"""The walking acceptance suite: goals in 8 directions, turns in place, speeds, pushes.
 
 Runs every case as a separate episode on a process pool and prints one table row per case::
 
@@ -16,13 +16,16 @@ from concurrent.futures import ProcessPoolExecutor
 CASES: dict[str, tuple[str, list[str]]] = {
     "flat": ("flat", []),
     "goal_ahead_4": ("flat", ["goal=[4.0,0.0]", "duration_s=35"]),
-    "goal_behind_3": ("flat", ["goal=[-3.0,0.0]", "duration_s=35"]),
-    "goal_left_3": ("flat", ["goal=[0.0,3.0]", "duration_s=35"]),
-    "goal_right_3": ("flat", ["goal=[0.0,-3.0]", "duration_s=35"]),
-    "goal_diag_fl": ("flat", ["goal=[2.5,2.5]", "duration_s=35"]),
-    "goal_diag_bl": ("flat", ["goal=[-2.0,2.0]", "duration_s=35"]),
-    "goal_diag_fr": ("flat", ["goal=[2.0,-2.0]", "duration_s=35"]),
-    "goal_diag_br": ("flat", ["goal=[-2.5,-2.5]", "duration_s=35"]),
+    "goal_behind_4": ("flat", ["goal=[-4.0,0.0]", "duration_s=40"]),
+    "goal_left_4": ("flat", ["goal=[0.0,4.0]", "duration_s=40"]),
+    "goal_right_4": ("flat", ["goal=[0.0,-4.0]", "duration_s=40"]),
+    "goal_diag_fl_4": ("flat", ["goal=[2.83,2.83]", "duration_s=40"]),
+    "goal_diag_bl_4": ("flat", ["goal=[-2.83,2.83]", "duration_s=40"]),
+    "goal_diag_fr_4": ("flat", ["goal=[2.83,-2.83]", "duration_s=40"]),
+    "goal_diag_br_4": ("flat", ["goal=[-2.83,-2.83]", "duration_s=40"]),
+    "goal_behind_4_yaw_0": ("flat", ["goal=[-4.0,0.0]", "goal_yaw=0.0", "duration_s=45"]),
+    "turn_in_place_180": ("step_in_place", ["goal_yaw=3.14159", "duration_s=12"]),
+    "turn_in_place_-90": ("step_in_place", ["goal_yaw=-1.5708", "duration_s=12"]),
     "step_in_place_60s": ("step_in_place", []),
     "walk_0.3": ("walk", []),
     "walk_0.5": ("walk", ["controller.navigation.speed_max=0.5"]),
@@ -51,7 +54,8 @@ def main() -> None:
     args = parser.parse_args()
     names = args.only or list(CASES)
     header = (f"{'case':18} {'status':8} {'sim s':>6} {'goal err m':>10} {'t goal s':>8} "
-              f"{'dist m':>7} {'sat %':>6} {'max tau':>7} {'yaw max':>7} {'rtf':>5}")
+              f"{'dist m':>7} {'sat %':>6} {'max tau':>7} {'yaw max':>7} {'yaw end':>7} "
+              f"{'head err':>8} {'rtf':>5}")
     print(header)
     with ProcessPoolExecutor(args.workers) as pool:
         for s in pool.map(_run, [(n, args.set) for n in names]):
@@ -60,6 +64,7 @@ def main() -> None:
                   f"{s['goal_error_m']:10.3f} {t_goal if t_goal is not None else math.nan:8.2f} "
                   f"{s['distance_walked_m']:7.2f} {100 * s['saturation_fraction']:6.2f} "
                   f"{s['max_joint_torque_nm']:7.1f} {s['yaw_error_max_rad']:7.3f} "
+                  f"{s['final_yaw_rad']:7.3f} {s['heading_error_final_rad']:8.3f} "
                   f"{s['real_time_factor']:5.2f}", flush=True)
 
 

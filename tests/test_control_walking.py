@@ -1,5 +1,6 @@
-"""The walking controller's standing at rest: closed-loop MuJoCo runs on flat ground."""
+"""The walking controller's standing at rest and turning: closed-loop MuJoCo runs on flat ground."""
 
+import numpy as np
 import pytest
 
 from safewalk.runner import Episode
@@ -51,3 +52,28 @@ def test_by_default_the_robot_steps_in_place():
     assert {mode for _, mode in modes} == {"shift", "walk"}
     assert any(t > 9.0 for t, *_ in episode.metrics.footsteps)
 
+
+
+def test_a_half_turn_in_place_ends_facing_goal_yaw():
+    episode = Episode(load_scenario("step_in_place", ["duration_s=9.0", "goal_yaw=3.14159"]),
+                      "baseline")
+    summary = episode.run()
+    assert summary["status"] == "reached", summary["status_detail"]
+    assert abs(summary["heading_error_final_rad"]) < 0.1
+    assert summary["goal_error_m"] < 0.15  # turned on the spot
+    # At most turn_step_max per step: the 180° took at least ceil(π / 0.25) = 13 steps.
+    assert summary["n_steps"] >= 13
+
+
+def test_a_goal_behind_is_reached_facing_the_way_it_was_walked():
+    episode = Episode(load_scenario("flat", ["goal=[-2.0,0.0]", "duration_s=20.0"]), "baseline")
+    summary = episode.run()
+    assert summary["status"] == "reached", summary["status_detail"]
+    assert abs(summary["heading_error_final_rad"]) < 0.15
+    assert abs(abs(summary["final_yaw_rad"]) - 3.14159) < 0.15
+    # It turned first, then walked forward: once it faced the goal the command never pointed
+    # backward (while turning in place it holds the start, a few cm/s either way).
+    facing = np.abs(np.abs(np.asarray(episode.log["yaw"])) - np.pi) < 0.15
+    sagittal = np.asarray(episode.log["desired_velocity"])[np.argmax(facing):, 0]
+    assert sagittal.min() > -0.02 and sagittal.max() > 0.2
+    assert summary["yaw_error_max_rad"] < 0.3

@@ -101,6 +101,8 @@ _NAVIGATION_RANGES = {
     # The reference may run far ahead (the walk scenarios use 100 m/s: speed_max sets the pace).
     "ref_speed": positive(1e3, "m/s"),
     "accel_max": positive(20.0, "m/s²"), "goal_tolerance": positive(10.0, "m"),
+    "turn_step_max": Range(0.0, 0.4, "rad"), "turn_in_place": Range(0.0, math.pi, "rad"),
+    "turn_min_distance": Range(0.0, 100.0, "m"),
 }
 _RATES_RANGES = {"pd_hz": positive(1e5, "Hz"), "planner_hz": positive(1e5, "Hz")}
 _PROBE_RANGES = {
@@ -154,17 +156,15 @@ class HlipConfig:
         step_width: Nominal lateral distance between the feet on the P2 orbit [m].
         stepping_gain: Design of the stepping gain K [1, s] of u = u^H + K (x − x^H):
             ``"lqr"`` (the discrete LQR of ``lqr_q`` and ``lqr_r``, the shipped gait) or
-            ``"deadbeat"`` (K = [1, T_DSP + coth(λ T_SSP)/λ], λ = √(g/z0): both eigenvalues
-            of A + B K are zero, so a pre-impact error is gone after two steps; the LQR
-            weights are then unused).
+            ``"deadbeat"`` (K = [1, T_DSP + coth(λ T_SSP)/λ], λ = √(g/z0): A + B K is
+            nilpotent, a pre-impact error is gone after two steps; the LQR weights unused).
         lqr_q: Diagonal of the LQR state weight for (p, v).
         lqr_r: LQR input weight.
         step_x_max: Bound on the sagittal step length |u_x| [m].
         step_y_min: Smallest outward lateral step (leg-collision clamp) [m].
         step_y_max: Largest outward lateral step [m].
-        speed_gain_rate: Per-step adaptation rate of the sagittal speed gain g, on the relative
-            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d
-            (``docs/design.md`` §5.12) [-].
+        speed_gain_rate: Per-step adaptation rate of the sagittal speed gain g on the relative
+            speed error (v_d − v)/v_d; the orbit velocity is (1 + g) v_d (§5.12) [-].
         lateral_speed_gain_rate: The same for the lateral speed, averaged over two steps [-].
         speed_gain_max: Clamp on |g| [-].
         speed_gain_min_command: Smallest |v_d| at which g adapts [m/s].
@@ -270,13 +270,18 @@ class NavigationConfig:
         speed_max: Sagittal speed limit [m/s].
         lateral_speed_max: Lateral speed limit [m/s].
         backward_speed_max: Limit on walking backward [m/s]: the gait walks backward poorly
-            (measured: a 0.42 m/s retreat from inside a box's margin after probing threw the
-            robot over).
+            (a 0.42 m/s retreat threw the robot over, §5.24).
         ref_speed: Nominal speed of the spline reference [m/s].
         accel_max: Rate limit on the desired velocity [m/s²]: a step command (a far goal,
             or a push of the reference) ramps instead of jumping.
         goal_tolerance: Distance at which the goal counts as reached [m].
         stand: At rest (goal reached, or no route) stand in double support (off: steps in place).
+        turn: Face the way the goal path goes, then the goal's ``goal_yaw`` (off: keep the
+            start heading); only without the safety planner (``safewalk.behaviour.heading``).
+        turn_step_max: Largest turn of the heading per step [rad].
+        turn_in_place: A heading farther than this from the one to face is turned to in place,
+            before walking [rad].
+        turn_min_distance: A goal nearer than this to the start keeps the start heading [m].
     """
 
     kp: float = 1.0
@@ -287,6 +292,10 @@ class NavigationConfig:
     accel_max: float = 0.3
     goal_tolerance: float = 0.10
     stand: bool = False
+    turn: bool = True
+    turn_step_max: float = 0.25
+    turn_in_place: float = 0.6
+    turn_min_distance: float = 0.5
 
     def __post_init__(self) -> None:
         _check_ranges("navigation", self, _NAVIGATION_RANGES)
@@ -349,8 +358,7 @@ class FootholdConfig:
         push_force_gain: κ on that force [-].
         contact_tolerance: How far short of touching the foot already counts as pushing [m].
         clip_landing: Also move every landing point out of the boxes' grown footprints
-            (measured harmful: a step cut short mid-swing leaves the COM ahead of the foot,
-            and a face-on push at 8 kg fell with it and reached the goal without).
+            (measured harmful, §5.14: a step cut short leaves the COM ahead of the foot).
         clearance: Gap a foot keeps from a box in the grown footprints [m].
     """
 
@@ -413,9 +421,7 @@ class ProbeConfig:
     Attributes:
         enabled: Kick each box once before heading to the goal (the estimation methods).
         standoff: Distance from the near face to the kicking foot's centre at the standoff [m]:
-            room for the steps that brake the approach and the kick (measured at 0.12 m, the
-            toe 2 cm from the face, a braking step struck the face, the robot crept in and fell
-            in 11 of 30 draws of two 18-30 kg boxes; at 0.2 m none, docs/design.md §5.14).
+            room for the braking steps and the kick (0.12 m fell in 11 of 30 draws, §5.24).
         kick_depth: How far past the near face the kick aims the foot centre [m].
         max_reach: Cap on the poke's forward reach from the lifting foot [m]: the standoff plus
             a few cm (a longer, faster poke throws the body forward: 0.29 m from a 0.12 m
@@ -431,19 +437,14 @@ class ProbeConfig:
             (sideways stepping drifts forward; measured: 0.2 m over 1 s into the boxes) [m].
         transit_lateral_tolerance: Lateral offset below which it heads for the standoff [m].
         retreat: While the kicked box settles, the robot steps this far back from the
-            standoff, so its feet leave the face (measured: stepping in place at the standoff,
-            the feet kept landing against an unmoved 15 kg box and the robot yawed and crept
-            into it) [m].
+            standoff, so its feet leave the face (§5.24) [m].
         return_to_start: After the last box, walk back to where probing started before
-            heading for the goal (measured: handing over beside the last, kicked box left the
-            safety planner starting inside its margin, min h −0.13 m²).
+            heading for the goal (the safety planner then starts outside every margin, §5.24).
         max_pokes: Pokes per box at most; a box whose mass is still unknown after a poke (it
-            did not slide) is poked again [-]. Measured: a second poke with a 33 % longer reach
-            on two unmoved 15 kg boxes (μ 0.54, 0.58) threw the robot over in both runs: one.
+            did not slide) is poked again [-] (a second, longer poke threw the robot, §5.24).
         repoke_reach_gain: Each further poke's reach cap is max_reach (1 + gain · pokes) [-].
         approach_max_steps: Steps an approach may take before its box is abandoned unprobed
-            (mass unknown: held hard) [-]. Measured: 3 of 20 paper draws stepped in place 5-7 cm
-            short of a standoff for 20-40 s (the sway kept resetting the dwell).
+            (mass unknown: held hard) [-] (§5.24).
     """
 
     enabled: bool = False
@@ -580,10 +581,9 @@ class DobConfig:
             ``"state"`` (state-space estimator with orbit shift, ``StateDob``) or ``"off"``.
         cutoff_hz: Q-filter cutoff of each first-order section [Hz]; in (0, 1/(2T)) with the
             step period T = ``hlip.t_ssp`` + ``hlip.t_dsp`` (checked while a kind is set).
-            With the default order, 0.4 Hz on the shipped gait keeps the state DOB's closed
-            loop stable for z0 and T_SSP both within ±35 % of nominal (the 2-D mismatch sweep
-            of ``python -m safewalk.analysis.dob_stability``) while rejecting a constant
-            disturbance to 10 % in about 6 steps (about 2 s).
+            0.4 Hz keeps the state DOB's loop stable for z0 and T_SSP within ±35 % of nominal
+            (``python -m safewalk.analysis.dob_stability``), rejecting a constant disturbance
+            to 10 % in about 6 steps.
         order: Q-filter order n >= 1 [-] (the relative degree of the step-to-step plant).
         hold: For ``"state"``: ``"velocity"`` (the step cancels the matched part, the
             pre-impact velocity is kept) or ``"speed"`` (the mean step is kept, the whole
@@ -592,12 +592,10 @@ class DobConfig:
             (the realised ankle-to-ankle step: a foot that lands off target is no disturbance,
             the estimate holds what acts on the COM) or ``"commanded"`` (the law's last
             command of that swing, after the clamps: landing errors, e.g. a foot stopped by
-            a box, count as a matched disturbance, as for a DOB on the plant input). Measured
-            on ``paper``: with ``"commanded"`` the paper's DOB walked the robot into a box
-            (falls in 10 of 10 runs, 8 of them before probing), hence the default.
+            a box, count as a matched disturbance, as for a DOB on the plant input). With
+            ``"commanded"`` the paper's DOB walked into a box on ``paper`` (10 falls in 10).
         contact_reach: With the box-contact stage, the correction acts only near a box (pelvis
-            within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (paper). 0.3 on
-            50 held-out paper draws: falls 6 → 8, heavier barrier broken 2 → 6 (design §5.16).
+            within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (design §5.16).
     """
 
     kind: DobKind = "state"

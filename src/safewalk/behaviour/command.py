@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from safewalk.behaviour.detour import Detour
+from safewalk.behaviour.heading import FACING_TOLERANCE, facing_error, path_heading
 from safewalk.behaviour.navigation import Navigator
 from safewalk.behaviour.probe import ProbePlanner, ProbeTarget
 from safewalk.config import NavigationConfig, ProbeConfig
@@ -51,6 +52,8 @@ class VelocityCommand(NamedTuple):
         probe: The probe's target this tick, or None when the probe did not run.
         boxes: The boxes the probe perceived this tick, or None.
         kick: The kick the next swing should make, or None.
+        heading: The heading to face [rad] (the gait turns towards it step by step), or None
+            to keep the heading.
     """
 
     velocity: NDArray[np.float64]
@@ -59,6 +62,7 @@ class VelocityCommand(NamedTuple):
     probe: ProbeTarget | None
     boxes: BoxView | None
     kick: KickRequest | None
+    heading: float | None = None
 
 
 REST = VelocityCommand(np.zeros(2), "goal", None, None, None, None)
@@ -82,6 +86,7 @@ class Behaviour:
         hard: The boxes that must not be pushed whatever their rank (beyond the push
             capability), asked at each safety-planner tick; None: none.
         detour: Takes over the safety planner's reference when it stalls, or None.
+        goal_yaw: The heading to end with at the goal [rad], or None (the path's).
     """
 
     def __init__(self, goal: NDArray[np.float64], frame: HeadingFrame,
@@ -89,9 +94,15 @@ class Behaviour:
                  probe_config: ProbeConfig, safety: SafetyPlanner | None, safety_every: int,
                  n_boxes: int, priority: Callable[[], Sequence[int]] | None = None,
                  hard: Callable[[], Sequence[int]] | None = None,
-                 detour: Detour | None = None) -> None:
+                 detour: Detour | None = None, goal_yaw: float | None = None) -> None:
         self.goal = np.asarray(goal, float)
+        self.goal_yaw = goal_yaw
         self.frame = frame
+        # The heading follows the goal path only in plain goal navigation: probing, the
+        # safety planner and the foot lanes are all laid out in the start heading's frame.
+        self.turning = navigator_config.turn and probe is None and safety is None
+        self._path_heading = frame.yaw
+        self._aligning = False  # turning in place towards the path before setting off
         self._navigator_config = navigator_config
         self.navigator: Navigator | None = None
         self.probe = probe
@@ -131,15 +142,32 @@ class Behaviour:
             return False
         if self.detour is not None and self.detour.blocked:
             return True
+        if self.turning and facing_error(self.frame.yaw,
+                                         self.heading_target(pelvis)) > FACING_TOLERANCE:
+            return False
         navigator = self.navigator
         return bool(t >= navigator.start_time + navigator.duration and np.hypot(
             *(self.goal - pelvis[:2])) <= slack * self._navigator_config.goal_tolerance)
 
     def reset(self, start_time: float, pelvis: NDArray[np.float64]) -> None:
         """The goal reference leaves the pelvis position at ``start_time`` [s]."""
-        self.navigator = Navigator(np.array(pelvis, float), self.goal, self._navigator_config,
+        cfg = self._navigator_config
+        self.navigator = Navigator(np.array(pelvis, float), self.goal, cfg,
                                    start_time=start_time)
         self._last = REST
+        self._path_heading = path_heading(pelvis, self.goal, self.frame.yaw, cfg.turn_min_distance)
+        self._aligning = self.turning and facing_error(self.frame.yaw,
+                                                       self._path_heading) > cfg.turn_in_place
+
+    def heading_target(self, pelvis: NDArray[np.float64]) -> float:
+        """The heading to face [rad]: the path's, and ``goal_yaw`` near the goal.
+
+        Near the goal means within ``turn_min_distance`` of it (``safewalk.behaviour.heading``).
+        """
+        if self.goal_yaw is not None and np.hypot(*(self.goal - pelvis[:2])) < max(
+                self._navigator_config.turn_min_distance, self._navigator_config.goal_tolerance):
+            return self.goal_yaw
+        return self._path_heading
 
     def kick_finished(self) -> None:
         """The kicking swing landed."""
@@ -177,9 +205,21 @@ class Behaviour:
         if self.safety is not None:
             velocity = self._safe_velocity(t, pelvis, perceive, forward_cap)
             return VelocityCommand(velocity, "safety", self._safety_step, probe, boxes, None)
-        assert self.navigator is not None  # built by reset()
-        velocity = self.navigator.desired_velocity(t, pelvis, self.frame)
-        return VelocityCommand(velocity, "goal", None, probe, boxes, None)
+        navigator = self.navigator
+        assert navigator is not None  # built by reset()
+        if not self.turning:
+            velocity = navigator.desired_velocity(t, pelvis, self.frame)
+            return VelocityCommand(velocity, "goal", None, probe, boxes, None)
+        heading = self.heading_target(pelvis)
+        if self._aligning:
+            if facing_error(self.frame.yaw, heading) > FACING_TOLERANCE:
+                # Turning in place: hold the start until the heading faces the path.
+                velocity = navigator.velocity_toward(t, pelvis, self.frame, navigator.start)
+                return VelocityCommand(velocity, "goal", None, probe, boxes, None, heading)
+            self._aligning = False
+            navigator.restart(t, pelvis)
+        velocity = navigator.desired_velocity(t, pelvis, self.frame)
+        return VelocityCommand(velocity, "goal", None, probe, boxes, None, heading)
 
     def _probing(self, t: float, pelvis: NDArray[np.float64], step_count: int,
                  perceive: Perceive) -> VelocityCommand:

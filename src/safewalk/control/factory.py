@@ -121,7 +121,8 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
                         safety.keepout_radii, wall_keepouts)
     behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
                           safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
-                          len(obstacles), priority=priority, hard=hard, detour=detour)
+                          len(obstacles), priority=priority, hard=hard, detour=detour,
+                          goal_yaw=scenario.goal_yaw)
     box_contact = None
     if safety is not None and cfg.footholds.enabled:
         guard = FootholdGuard(cfg.footholds, scenario.start_yaw, robot.foot_half_length,
@@ -144,4 +145,5 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     return WalkingController(robot, servos, frame, gait, stepping, wbc, behaviour, interaction,
                              perception, composition,
                              round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt,
-                             box_contact, stand=cfg.navigation.stand)
+                             box_contact, stand=cfg.navigation.stand,
+                             turn_step_max=cfg.navigation.turn_step_max)

@@ -13,7 +13,8 @@ values handed on are checked finite (``safewalk.faults``):
 
     robot state (Biped.update)
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
-      → behaviour: probing / goal / safety planner → velocity command        [navigation]
+      → behaviour: probing / goal / safety planner → velocity command, heading to face
+        (a swing that starts turns the heading frame towards it)             [navigation]
       → interaction sensing (while probing)
       → box contact (optional, after probing): the plan's speed cap ahead of the feet,
         push pokes, the push in the H-LIP, the observers' gate (BoxContact, CorrectionGate)
@@ -36,6 +37,7 @@ import numpy as np
 
 from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
 from safewalk.behaviour.detour import DetourReport
+from safewalk.behaviour.heading import heading_between, turn_step
 from safewalk.biped import LEFT, RIGHT, Biped
 from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition, GaitSnapshot, TickRecord
@@ -84,8 +86,12 @@ class WalkingController:
         sim_dt: Simulation step [s].
         stand: Stand in double support at rest (``Behaviour.at_rest``) instead of stepping in
             place.
+        turn_step_max: Largest turn of the heading per step towards the command's heading
+            [rad] (``safewalk.behaviour.heading``).
 
     Attributes:
+        heading: The pelvis yaw the whole-body controller tracks now [rad]: the heading
+            frame's, or during a turning swing on its way there from the last step's.
         tau: Joint torques of the last completed simulation step (nu,) [N·m].
         saturated: Whether a motor was at its limit in that step.
         record: The last control tick's record (None before the first).
@@ -96,7 +102,8 @@ class WalkingController:
                  interaction: InteractionSensing | None,
                  perception: Callable[[mujoco.MjData], BoxView] | None,
                  composition: Composition, control_every: int, sim_dt: float,
-                 box_contact: BoxContact | None = None, stand: bool = False) -> None:
+                 box_contact: BoxContact | None = None, stand: bool = False,
+                 turn_step_max: float = 0.0) -> None:
         self.robot = robot
         self.servos = servos
         self.frame = frame
@@ -113,6 +120,10 @@ class WalkingController:
             raise ValueError("the box-contact stage needs the boxes' perception")
         self.box_contact = box_contact
         self.stand = stand
+        self.turn_step_max = turn_step_max
+        self.heading = frame.yaw
+        self._turn_from = frame.yaw  # the heading a turning swing started from [rad]
+        self._turn_start = 0.0  # the step time at which it started [s]
         self._stand_after_step = 0  # the step count from which the robot may stand again
         self.record: TickRecord | None = None
         self._targets: JointTargets | None = None
@@ -182,7 +193,7 @@ class WalkingController:
         interaction = self.interaction
         assert state.last_step is not None and self._targets is not None  # reset, then a stage
         self.record = TickRecord(
-            self.robot.time, self.frame.yaw,
+            self.robot.time, self.heading,
             GaitSnapshot(state.mode, state.stance, state.step_count, state.last_step,
                          state.last_pivot, state.swing_target),
             self.robot.com.copy(), self._command, step, self._targets,
@@ -219,6 +230,7 @@ class WalkingController:
         is no longer reached (such steps carried the robot away) or a route is found again.
         """
         robot, gait, frame = self.robot, self.gait, self.frame
+        self._track_heading(done=True)
         capture = self._capture_point()
         reference = gait.stand_reference(robot.time)
         pushed = support_excess(frame, capture, robot.pivot, robot.foot_half_length) > 0.0 or (
@@ -240,10 +252,43 @@ class WalkingController:
 
     def _start_swing(self) -> None:
         robot, gait = self.robot, self.gait
+        heading = self._command.heading
+        self._turn(self.frame.yaw if heading is None
+                   else turn_step(self.frame.yaw, heading, self.turn_step_max))
         gait.start_swing(self.frame, robot.swing_point[gait.state.swing], self._command.kick)
         self.stepping.start_step(robot.time, robot.com[:2].copy())
         if self.box_contact is not None:
             self.box_contact.swing_started(gait.kicking, gait.state.step_count)
+
+    def _turn(self, yaw: float) -> None:
+        """The swing that starts now walks in the heading frame of ``yaw`` [rad].
+
+        The stepping law, the swing path and the behaviour's command take the new frame at
+        once; the pelvis and the swing foot turn to it during the swing (``_track_heading``),
+        from where the last swing's turn had come to (a swing may land before its time).
+        """
+        if yaw == self.frame.yaw and self.heading == yaw:
+            return
+        self._turn_from = self.heading
+        self._turn_start = self.gait.state.step_time
+        if yaw != self.frame.yaw:
+            self.frame = HeadingFrame.from_yaw(yaw)
+            self.behaviour.frame = self.frame
+
+    def _track_heading(self, done: bool = False) -> None:
+        """The pelvis yaw to track this tick, on the way from the swing's start heading.
+
+        The share of the turn made is the share of the swing's time elapsed; ``done`` (in
+        double support): the whole turn.
+        """
+        if self.heading == self.frame.yaw:
+            return
+        t_ssp = self.stepping.model.t_ssp
+        share = 1.0 if done else ((self.gait.state.step_time - self._turn_start)
+                                  / max(t_ssp - self._turn_start, 1e-9))
+        self.heading = (self.frame.yaw if share >= 1.0
+                        else heading_between(self._turn_from, self.frame.yaw, share))
+        self.wbc.set_heading(self.heading)
 
     def _touchdown(self) -> None:
         """The swing foot landed: stepping update, stance switch, next swing."""
@@ -273,13 +318,14 @@ class WalkingController:
 
         None if the gait stopped at this tick's touchdown (then it stands).
         """
-        robot, gait, stepping, frame = self.robot, self.gait, self.stepping, self.frame
+        robot, gait, stepping = self.robot, self.gait, self.stepping
         state = gait.state
         if gait.advance(self.control_dt, robot.touching(state.swing)):
             self._touchdown()
             if state.mode == "stand":
                 self._stand_tick()  # just stopped, the capture point inside the support
                 return None
+        frame = self.frame  # after the touchdown: a new swing may have turned it
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
         box_contact = self.box_contact if not self.behaviour.probing else None
@@ -316,5 +362,6 @@ class WalkingController:
                                              gait.swing_start)
         reference = gait.swing_reference(frame, pivot, (step.x, step.y),
                                          robot.pivot_to_point[swing])
+        self._track_heading()
         self._set_targets(self.wbc.single_support(stance, reference))
         return step

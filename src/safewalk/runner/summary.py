@@ -19,6 +19,7 @@ import safewalk
 from safewalk.behaviour.detour import DetourReport
 from safewalk.control.record import Composition, TickRecord
 from safewalk.estimation.interaction import InteractionReport, push_decision
+from safewalk.geometry import quat_yaw, wrap_angle
 from safewalk.runner.metrics import EpisodeAccount
 from safewalk.scenario import Scenario
 from safewalk.world.contacts import ContactEvent
@@ -35,6 +36,10 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
                   ) -> dict[str, Any]:
     """The summary dict of an episode that ended with ``status`` after ``wall`` seconds."""
     metrics = account.metrics
+    final_yaw = quat_yaw(data.qpos[3:7])
+    # The heading to end with: the goal's, else the heading the controller walked with last.
+    final_heading = (scenario.goal_yaw if scenario.goal_yaw is not None
+                     else record.heading if record is not None else scenario.start_yaw)
     goal_error = float(np.linalg.norm(data.qpos[0:2] - np.asarray(scenario.goal)))
     yaw_errors = np.abs(np.asarray(metrics.yaw_errors)) if metrics.yaw_errors else np.zeros(1)
     displacement = {
@@ -62,6 +67,8 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "yaw_error_rms_rad": float(np.sqrt(np.mean(yaw_errors ** 2))),
         "yaw_error_pushing": yaw_error_pushing(account.log["t"], metrics.yaw_errors,
                                                account.contacts.events),
+        "final_yaw_rad": final_yaw,
+        "heading_error_final_rad": wrap_angle(final_yaw - final_heading),
         "min_h": _finite(metrics.min_h),
         "min_h_probing": _finite(metrics.min_h_probing),
         "min_h_planner": _finite(metrics.min_h_planner),

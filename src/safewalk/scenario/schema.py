@@ -311,6 +311,8 @@ class Scenario:
         start: Pelvis start x, y [m].
         goal: Destination x, y [m]; not inside a box.
         start_yaw: Initial heading [rad]; 0 faces +x.
+        goal_yaw: The heading to end with at the goal [rad], or None: the goal path's
+            (``controller.navigation.turn``).
         obstacles: Free boxes; unique names, no two overlapping, none within
             ``ROBOT_RADIUS_M`` of the start.
         walls: Static walls known to the controller; names unique among walls and boxes, none
@@ -329,6 +331,7 @@ class Scenario:
     start: tuple[float, float]
     goal: tuple[float, float]
     start_yaw: float = 0.0
+    goal_yaw: float | None = None
     obstacles: tuple[Obstacle, ...] = ()
     walls: tuple[Wall, ...] = ()
     pushes: tuple[Push, ...] = ()
@@ -354,6 +357,8 @@ class Scenario:
             _check_finite(key, getattr(self, key), 2)
             _check_extent(key, getattr(self, key))
         _check_yaw("start_yaw", self.start_yaw)
+        if self.goal_yaw is not None:
+            _check_yaw("goal_yaw", self.goal_yaw)
         if self.stop_after_goal_s is not None and not (
                 math.isfinite(self.stop_after_goal_s) and self.stop_after_goal_s > 0.0):
             raise ScenarioError(f"expected a time > 0 s, got {self.stop_after_goal_s!r}",

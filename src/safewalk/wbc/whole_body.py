@@ -90,11 +90,9 @@ class WholeBodyController:
         self.frame = frame
         self.com_height = com_height
         self.ground_height = ground_height
-        # Desired orientations for the heading: pelvis level, each foot flat and turned with
-        # the heading from its home orientation.
-        self._pelvis_quat = yaw_quat(frame.yaw)
-        self._foot_quat = np.array([quat_mul(self._pelvis_quat, robot.foot_home_quat[leg])
-                                    for leg in (LEFT, RIGHT)])
+        self._pelvis_quat = np.zeros(4)
+        self._foot_quat = np.zeros((2, 4))
+        self.set_heading(frame.yaw)
         # Full-length gains of each combination of leg roles (left, right).
         role = {"stance": (gains.stance_kp, gains.stance_kd),
                 "swing": (gains.swing_kp, gains.swing_kd),
@@ -123,6 +121,17 @@ class WholeBodyController:
         self._n_closure = self._n_holonomic + robot.frozen_rows.shape[0]
         n_contact = robot.contact_rows(LEFT).shape[0]
         self._constraints = np.zeros((self._n_closure + n_contact, nv))
+
+    def set_heading(self, yaw: float) -> None:
+        """Face ``yaw`` [rad]: the desired pelvis and swing-foot orientations.
+
+        The pelvis level at that yaw, each foot flat and turned with it from its home
+        orientation (the swing foot's target; a stance foot keeps its own).
+        """
+        self.frame = HeadingFrame.from_yaw(yaw)
+        self._pelvis_quat[:] = yaw_quat(yaw)
+        for leg in (LEFT, RIGHT):
+            self._foot_quat[leg] = quat_mul(self._pelvis_quat, self.robot.foot_home_quat[leg])
 
     def double_support(self, com: NDArray[np.float64], com_velocity: NDArray[np.float64],
                        left_share: float | None = None) -> JointTargets:
