@@ -23,6 +23,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "goal_diag_bl_4": ("flat", ["goal=[-2.83,2.83]", "duration_s=40"]),
     "goal_diag_fr_4": ("flat", ["goal=[2.83,-2.83]", "duration_s=40"]),
     "goal_diag_br_4": ("flat", ["goal=[-2.83,-2.83]", "duration_s=40"]),
+    "goal_3_1.2_turn_walking": ("flat", ["goal=[3.0,1.2]", "duration_s=25"]),
     "goal_behind_4_yaw_0": ("flat", ["goal=[-4.0,0.0]", "goal_yaw=0.0", "duration_s=45"]),
     "turn_in_place_180": ("step_in_place", ["goal_yaw=3.14159", "duration_s=12"]),
     "turn_in_place_-90": ("step_in_place", ["goal_yaw=-1.5708", "duration_s=12"]),

@@ -28,6 +28,7 @@ def test_defaults_are_the_recommended_observer():
     ("kind", "kalman"), ("hold", "position"), ("step_input", "planned"),
     ("order", 0), ("order", 1.5), ("order", True),
     ("cutoff_hz", 0.0), ("cutoff_hz", -0.2), ("cutoff_hz", math.nan), ("cutoff_hz", math.inf),
+    ("max_correction", 0.0), ("max_correction", -0.1), ("max_correction", 2.0),
 ])
 def test_bad_value_names_the_key(key, value):
     with pytest.raises(ValueError, match=rf"controller\.dob\.{key} must"):
@@ -57,6 +58,10 @@ def test_scenario_errors_point_at_the_key(override, key):
 
 
 # --- step law -----------------------------------------------------------------------------------
+
+
+UNBOUNDED = DobConfig(max_correction=1.5)
+"""The observers with their correction bounded only by the step limits."""
 
 
 class FixedCorrection:
@@ -186,7 +191,7 @@ def test_the_gate_passes_only_the_change_since_the_robot_came_to_a_box():
 
 def test_a_gated_law_adds_the_gates_share_of_the_correction():
     gate = CorrectionGate(reach=0.3)
-    law = SteppingLaw(ControllerConfig().hlip, DobConfig(), gate)
+    law = SteppingLaw(ControllerConfig().hlip, UNBOUNDED, gate)
     assert law.gate is gate and SteppingLaw(ControllerConfig().hlip, None, gate).gate is None
     x_pre, vel_x = (0.05, 0.3, 0.12, 0.25), 0.3
     plain = plain_law(law, x_pre, vel_x, 0.0, LEFT)
@@ -201,7 +206,7 @@ def test_a_gated_law_adds_the_gates_share_of_the_correction():
 
 
 def test_correction_is_added_before_the_clamps():
-    law = make_law(dob=DobConfig())
+    law = make_law(dob=UNBOUNDED)
     hc = law.config
     x_pre, vel_x = (0.05, 0.3, 0.12, 0.25), 0.3
     plain = plain_law(law, x_pre, vel_x, 0.0, LEFT)
@@ -216,6 +221,19 @@ def test_correction_is_added_before_the_clamps():
     assert plan(law, x_pre, vel_x, 0.0, RIGHT)[1] == -hc.step_y_max
     law.observers = (FixedCorrection(-5.0), FixedCorrection(5.0))
     assert plan(law, x_pre, vel_x, 0.0, RIGHT) == (-hc.step_x_max, -hc.step_y_min)
+
+
+def test_each_plane_s_correction_is_bounded_before_it_is_added():
+    law = make_law(dob=DobConfig(max_correction=0.02))
+    x_pre, vel_x = (0.05, 0.3, 0.12, 0.25), 0.3
+    plain = plain_law(law, x_pre, vel_x, 0.0, LEFT)
+    law.observers = (FixedCorrection(0.05), FixedCorrection(-0.01))
+    step = law.plan(Preimpact(*x_pre), np.array([vel_x, 0.0]), LEFT)
+    np.testing.assert_allclose((step.x, step.y), (plain[0] + 0.02, plain[1] - 0.01), atol=1e-12)
+    assert step.correction == pytest.approx((0.02, -0.01))
+    law.observers = (FixedCorrection(-0.3), FixedCorrection(0.3))
+    assert law.plan(Preimpact(*x_pre), np.array([vel_x, 0.0]), LEFT).correction == \
+        pytest.approx((-0.02, 0.02))
 
 
 def test_preimpact_is_the_lip_flow_to_the_end_of_the_step():

@@ -137,7 +137,7 @@ _ROUTE_RANGES = {
     "sides": Range(3, 64), "hysteresis": Range(0.0, 10.0, "m"),
 }
 _DOB_RANGES = {"cutoff_hz": positive(1e3, "Hz"), "order": Range(1, 10),
-               "contact_reach": Range(0.0, 5.0, "m")}
+               "contact_reach": Range(0.0, 5.0, "m"), "max_correction": positive(1.5, "m")}
 
 
 SteppingGain = Literal["lqr", "deadbeat"]
@@ -596,6 +596,7 @@ class DobConfig:
             ``"commanded"`` the paper's DOB walked into a box on ``paper`` (10 falls in 10).
         contact_reach: With the box-contact stage, the correction acts only near a box (pelvis
             within this [m], ``stepping.CorrectionGate``); 0, or no stage: always (design §5.16).
+        max_correction: Bound on each plane's correction |Δu| [m] (design §5.22).
     """
 
     kind: DobKind = "state"
@@ -604,6 +605,7 @@ class DobConfig:
     hold: DobHold = "velocity"
     step_input: DobStepInput = "measured"
     contact_reach: float = 0.0
+    max_correction: float = 0.02
 
     def __post_init__(self) -> None:
         for key, allowed in (("kind", DOB_KINDS), ("hold", DOB_HOLDS),

@@ -284,6 +284,10 @@ class SteppingLaw:
             correction[1] = observers[1].preview(x_pre[2:4], float(last[1]))
             if self.gate is not None:
                 correction[0], correction[1] = self.gate.apply(correction)
+            assert self.dob is not None  # the observers come with their configuration
+            limit = self.dob.max_correction
+            correction[0] = min(max(float(correction[0]), -limit), limit)
+            correction[1] = min(max(float(correction[1]), -limit), limit)
             step_x += float(correction[0])
             step_y += float(correction[1])
         step_x = min(max(step_x, -hc.step_x_max), hc.step_x_max)
