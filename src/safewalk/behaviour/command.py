@@ -98,9 +98,9 @@ class Behaviour:
         self.goal = np.asarray(goal, float)
         self.goal_yaw = goal_yaw
         self.frame = frame
-        # The heading follows the goal path only in plain goal navigation: probing, the
-        # safety planner and the foot lanes are all laid out in the start heading's frame.
-        self.turning = navigator_config.turn and probe is None and safety is None
+        # Whether the heading follows the goal path: only in plain goal navigation, since
+        # probing, the safety planner and the foot lanes are laid out in the start heading.
+        self.faces_path = navigator_config.turn and probe is None and safety is None
         self._path_heading = frame.yaw
         self._aligning = False  # turning in place towards the path before setting off
         self._navigator_config = navigator_config
@@ -142,7 +142,7 @@ class Behaviour:
             return False
         if self.detour is not None and self.detour.blocked:
             return True
-        if self.turning and facing_error(self.frame.yaw,
+        if self.faces_path and facing_error(self.frame.yaw,
                                          self.heading_target(pelvis)) > FACING_TOLERANCE:
             return False
         navigator = self.navigator
@@ -156,7 +156,7 @@ class Behaviour:
                                    start_time=start_time)
         self._last = REST
         self._path_heading = path_heading(pelvis, self.goal, self.frame.yaw, cfg.turn_min_distance)
-        self._aligning = self.turning and facing_error(self.frame.yaw,
+        self._aligning = self.faces_path and facing_error(self.frame.yaw,
                                                        self._path_heading) > cfg.turn_in_place
 
     def heading_target(self, pelvis: NDArray[np.float64]) -> float:
@@ -207,7 +207,7 @@ class Behaviour:
             return VelocityCommand(velocity, "safety", self._safety_step, probe, boxes, None)
         navigator = self.navigator
         assert navigator is not None  # built by reset()
-        if not self.turning:
+        if not self.faces_path:
             velocity = navigator.desired_velocity(t, pelvis, self.frame)
             return VelocityCommand(velocity, "goal", None, probe, boxes, None)
         heading = self.heading_target(pelvis)
