@@ -8,9 +8,9 @@ from safewalk.config import NavigationConfig, ProbeConfig
 from safewalk.geometry import HeadingFrame
 
 
-def behaviour(goal=(1.5, 0.0)):
-    stage = Behaviour(np.array(goal), HeadingFrame.from_yaw(0.0), NavigationConfig(), None,
-                      ProbeConfig(), None, 1, 0)
+def behaviour(goal=(1.5, 0.0), yaw=0.0, goal_yaw=None, **navigation):
+    stage = Behaviour(np.array(goal), HeadingFrame.from_yaw(yaw), NavigationConfig(**navigation),
+                      None, ProbeConfig(), None, 1, 0, goal_yaw=goal_yaw)
     stage.reset(0.0, np.zeros(2))
     return stage
 
@@ -33,15 +33,8 @@ def test_never_at_rest_before_reset():
     assert not stage.at_rest(100.0, np.zeros(2))
 
 
-def turning_behaviour(goal, yaw=0.0, goal_yaw=None, **navigation):
-    stage = Behaviour(np.array(goal), HeadingFrame.from_yaw(yaw), NavigationConfig(**navigation),
-                      None, ProbeConfig(), None, 1, 0, goal_yaw=goal_yaw)
-    stage.reset(0.0, np.zeros(2))
-    return stage
-
-
 def test_a_goal_behind_is_turned_to_in_place_before_walking():
-    stage = turning_behaviour((-3.0, 0.0))
+    stage = behaviour((-3.0, 0.0))
     command = stage.command(0.5, np.zeros(2), 0, lambda: None)
     assert command.heading == pytest.approx(np.pi)
     np.testing.assert_allclose(command.velocity, 0.0, atol=1e-12)  # it holds the start
@@ -54,7 +47,7 @@ def test_a_goal_behind_is_turned_to_in_place_before_walking():
 
 
 def test_a_goal_ahead_within_the_turn_limit_walks_at_once():
-    stage = turning_behaviour((3.0, 1.0))
+    stage = behaviour((3.0, 1.0))
     stage.command(0.5, np.zeros(2), 0, lambda: None)  # the rate limit starts from rest
     command = stage.command(1.0, np.zeros(2), 0, lambda: None)
     assert command.heading == pytest.approx(np.arctan2(1.0, 3.0))
@@ -62,7 +55,7 @@ def test_a_goal_ahead_within_the_turn_limit_walks_at_once():
 
 
 def test_near_the_goal_the_heading_turns_to_goal_yaw_and_only_then_is_it_at_rest():
-    stage = turning_behaviour((1.5, 0.0), goal_yaw=-1.0)
+    stage = behaviour((1.5, 0.0), goal_yaw=-1.0)
     assert stage.heading_target(np.zeros(2)) == 0.0  # the path's on the way
     at_goal = np.array([1.5, 0.0])
     assert stage.heading_target(at_goal) == -1.0
@@ -73,7 +66,7 @@ def test_near_the_goal_the_heading_turns_to_goal_yaw_and_only_then_is_it_at_rest
 
 
 def test_without_turning_the_command_keeps_the_heading():
-    stage = turning_behaviour((-3.0, 0.0), turn=False)
+    stage = behaviour((-3.0, 0.0), turn=False)
     stage.command(0.5, np.zeros(2), 0, lambda: None)
     command = stage.command(1.0, np.zeros(2), 0, lambda: None)
     assert command.heading is None and command.velocity[0] < 0.0  # walks backward

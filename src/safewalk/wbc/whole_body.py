@@ -87,12 +87,11 @@ class WholeBodyController:
                  frame: HeadingFrame, com_height: float, ground_height: float) -> None:
         self.robot = robot
         self.task = task
-        self.frame = frame
         self.com_height = com_height
         self.ground_height = ground_height
         self._pelvis_quat = np.zeros(4)
         self._foot_quat = np.zeros((2, 4))
-        self.set_heading(frame.yaw)
+        self.set_heading(frame.yaw)  # sets ``frame`` too
         # Full-length gains of each combination of leg roles (left, right).
         role = {"stance": (gains.stance_kp, gains.stance_kd),
                 "swing": (gains.swing_kp, gains.swing_kd),
