@@ -88,6 +88,28 @@ def test_snapshots_have_the_frame_shape(ball):
     assert not np.array_equal(images[1], images[2])
 
 
+def test_video_frames_skip_anti_aliasing_and_snapshots_keep_it(ball):
+    # No shadow and no reflection in this scene: multisampling is all that differs.
+    model = mujoco.MjModel.from_xml_string(BALL.replace('<light pos="0 0 3"/>',
+                                                        '<light pos="0 0 3" castshadow="false"/>'))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    frames = {}
+    for full_quality in (False, True):
+        with render.VideoRecorder(model, width=WIDTH, height=HEIGHT, track_body="ball",
+                                  full_quality=full_quality) as recorder:
+            recorder.maybe_capture(data)
+            frames[full_quality] = (recorder._frame.copy(), recorder.snapshot(data, "track"))
+    assert model.vis.quality.offsamples == 4  # the model is left as it was
+    video, snapshot = frames[False]
+    # Anti-aliased edges blend the ball into the floor: colours a plain edge does not have.
+    assert len(np.unique(snapshot.reshape(-1, 3), axis=0)) > len(
+        np.unique(video.reshape(-1, 3), axis=0))
+    full_video, full_snapshot = frames[True]
+    assert np.array_equal(full_video, full_snapshot)
+    assert np.array_equal(full_snapshot, snapshot)
+
+
 def test_bad_recorder_arguments(ball):
     with pytest.raises(ValueError, match="even"):
         render.VideoRecorder(ball, width=161, height=120, track_body="ball")

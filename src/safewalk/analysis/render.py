@@ -14,8 +14,8 @@ Cameras (all MuJoCo free cameras, so no camera has to be added to the model):
 * ``side`` and ``top``: fixed views framing the whole course, for the snapshot strips of the
   paper's Figure 4a/b (see :func:`snapshot_strip`).
 
-Video frames skip shadows and the floor's reflection by default, five times cheaper with a
-software renderer (Mesa); snapshots for figures draw both.
+Video frames skip shadows, the floor's reflection and anti-aliasing by default, ten times
+cheaper with a software renderer (Mesa); snapshots for figures draw all three.
 
 Offscreen rendering needs an OpenGL backend chosen before MuJoCo is imported: on a machine
 without a display set ``MUJOCO_GL=egl`` (or ``MUJOCO_GL=osmesa`` with libosmesa6 installed).
@@ -84,11 +84,24 @@ def floating_base(model: mujoco.MjModel) -> int:
     raise ValueError("the model has no free body to track")
 
 
-def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """A ``mujoco.Renderer``, or a :class:`RenderError` saying how to get an OpenGL backend."""
+def _open_renderer(model: mujoco.MjModel, width: int, height: int,
+                   multisamples: int | None = None) -> mujoco.Renderer:
+    """A ``mujoco.Renderer``, or a :class:`RenderError` saying how to get an OpenGL backend.
+
+    Args:
+        model: Model to render.
+        width: Frame width [px].
+        height: Frame height [px].
+        multisamples: Anti-aliasing samples per pixel of the offscreen buffer; None: the
+            model's own (``vis.quality.offsamples``). The model is left as it was: the buffer
+            reads the value only when the renderer's context is made.
+    """
+    samples = model.vis.quality.offsamples
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
+            if multisamples is not None:
+                model.vis.quality.offsamples = multisamples
             renderer = mujoco.Renderer(model, height, width)
         except ValueError:
             raise  # frame larger than the model's offscreen buffer: MuJoCo's message says so
@@ -100,6 +113,8 @@ def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Ren
                 f"cannot render offscreen (MUJOCO_GL={backend}): {reasons[0]}; set "
                 "MUJOCO_GL=egl before starting Python, or MUJOCO_GL=osmesa with libosmesa6 "
                 "installed") from err
+        finally:
+            model.vis.quality.offsamples = samples
     for w in caught:
         warnings.warn(w.message, w.category, stacklevel=3)
     return renderer
@@ -162,9 +177,11 @@ class VideoRecorder:
         course_center: Centre x, y of the fixed views [m].
         course_span: Ground length across the fixed views [m].
         crf: H.264 constant rate factor (lower is better quality and larger files).
-        full_quality: Draw shadows and the floor's reflection in video frames too. Off by
-            default: with Mesa's software renderer a 640×480 frame takes ~80 ms without them
-            and ~450 ms with them (shadows ~300 ms). Snapshots always draw them.
+        full_quality: Draw shadows and the floor's reflection in video frames too, and
+            anti-alias them with the model's multisampling. Off by default: with Mesa's
+            software renderer on one core a 480×360 frame takes ~45 ms so, ~90 ms with the
+            model's 4× multisampling and ~450 ms with shadows and reflection too (shadows
+            ~300 ms). Snapshots always draw all three, with a renderer of their own.
 
     Raises:
         RenderError: No OpenGL backend is usable here.
@@ -207,7 +224,12 @@ class VideoRecorder:
         self._tmpdir: tempfile.TemporaryDirectory[str] | None = None
         self._writer: Any = None  # mediapy.VideoWriter once the first frame is captured
         self._written = False
-        self._renderer: mujoco.Renderer | None = _open_renderer(model, width, height)
+        self._renderer: mujoco.Renderer | None = _open_renderer(
+            model, width, height, None if full_quality else 0)
+        # Snapshots for figures are anti-aliased: their renderer is opened at the first one.
+        self._snapshot_renderer: mujoco.Renderer | None = (
+            self._renderer if full_quality else None)
+        self._closed = False
 
     def __enter__(self) -> VideoRecorder:
         return self
@@ -226,9 +248,13 @@ class VideoRecorder:
         if self._tmpdir is not None:
             self._tmpdir.cleanup()
             self._tmpdir = None
+        snapshots = self._snapshot_renderer
+        if snapshots is not None and snapshots is not self._renderer:
+            snapshots.close()
         if self._renderer is not None:
             self._renderer.close()
-            self._renderer = None
+        self._renderer = self._snapshot_renderer = None
+        self._closed = True
 
     @property
     def duration_s(self) -> float:
@@ -288,7 +314,13 @@ class VideoRecorder:
         else:
             raise ValueError(f"unknown camera {camera!r}; expected track, side, top or an "
                              "MjvCamera")
-        return self._render(data, cam, full_quality=True).copy()
+        if self._snapshot_renderer is None:
+            if self._closed:
+                raise RuntimeError("the recorder is closed")
+            self._snapshot_renderer = _open_renderer(self.model, self.width, self.height)
+        frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        return self._render(data, cam, full_quality=True, renderer=self._snapshot_renderer,
+                            out=frame)
 
     def write(self, path: str | os.PathLike[str]) -> Path:
         """Finish the video and write it to ``path`` atomically; the recorder then stops.
@@ -314,15 +346,21 @@ class VideoRecorder:
         # Through safewalk.io: temporary file beside the destination, fsync, os.replace.
         return atomic_write_bytes(path, encoded.read_bytes())
 
-    def _render(self, data: mujoco.MjData, camera: mujoco.MjvCamera,
-                full_quality: bool) -> np.ndarray:
-        if self._renderer is None:
+    def _render(self, data: mujoco.MjData, camera: mujoco.MjvCamera, full_quality: bool,
+                renderer: mujoco.Renderer | None = None,
+                out: np.ndarray | None = None) -> np.ndarray:
+        """One frame of ``data`` seen by ``camera``.
+
+        ``renderer`` None: the video's; ``out`` None: the video frame's buffer.
+        """
+        renderer = self._renderer if renderer is None else renderer
+        if renderer is None:
             raise RuntimeError("the recorder is closed")
-        self._renderer.update_scene(data, camera=camera)
-        flags = self._renderer.scene.flags
+        renderer.update_scene(data, camera=camera)
+        flags = renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = (
             full_quality)
-        return self._renderer.render(out=self._frame)
+        return renderer.render(out=self._frame if out is None else out)
 
     def _open_writer(self) -> Any:
         import imageio_ffmpeg
