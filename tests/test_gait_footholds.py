@@ -5,7 +5,7 @@ import math
 import pytest
 
 from safewalk.config import FootholdConfig
-from safewalk.gait.footholds import FootholdGuard, Footprint, segment_entry
+from safewalk.gait.footholds import FootholdGuard, Footprint, segment_entry, segment_span
 
 SQUARE = Footprint(1.0, 0.0, 1.0, 0.0, 0.25, 0.25)  # x ∈ [0.75, 1.25], y ∈ [−0.25, 0.25]
 
@@ -23,6 +23,13 @@ def test_segment_entry_closed_form():
     assert segment_entry(0.0, 0.0, 0.7, 0.0, SQUARE) is None  # stops short
     # Diagonal p(s) = (s, 1 − s): inside once s ≥ 0.75 (x) and 1 − s ≤ 0.25 (y), the corner.
     assert segment_entry(0.0, 1.0, 1.0, 0.0, SQUARE) == pytest.approx(0.75)
+
+
+def test_segment_span_enters_and_leaves():
+    assert segment_span(0.0, 0.0, 2.0, 0.0, SQUARE) == pytest.approx((0.375, 0.625))
+    assert segment_span(1.0, 0.1, 2.0, 0.1, SQUARE) == pytest.approx((0.0, 0.25))  # from inside
+    assert segment_span(0.0, 0.0, 1.0, 0.0, SQUARE) == pytest.approx((0.75, 1.0))  # ends inside
+    assert segment_span(0.0, 0.3, 2.0, 0.3, SQUARE) is None
 
 
 def test_segment_entry_in_a_rotated_box():
@@ -85,3 +92,13 @@ def test_free_distance_is_negative_inside_when_measured_from_behind():
     box = g.footprints([[1.0, 0.0]], [[0.15, 0.15]], [0.0])
     distance, which = g.free_distance(0.80, 0.0, box, 1.0, behind=0.3)
     assert which == 0 and distance == pytest.approx(-0.08)
+
+
+def test_a_box_passed_is_not_in_the_way_even_within_the_reach_behind():
+    g = guard()
+    box = g.footprints([[1.0, 0.0]], [[0.15, 0.15]], [0.0])  # x ∈ [0.72, 1.28]
+    # 0.1 m past the footprint: the ray from 0.3 m behind starts inside it and leaves it.
+    assert g.free_distance(1.38, 0.0, box, 1.0, behind=0.3) == (1.0, -1)
+    # Just inside its far end: still in it, as deep as the reach behind measures.
+    distance, which = g.free_distance(1.25, 0.0, box, 1.0, behind=0.3)
+    assert which == 0 and distance == pytest.approx(-0.3)

@@ -33,7 +33,8 @@ from numpy.typing import ArrayLike
 from safewalk.config import FootholdConfig
 from safewalk.geometry import Coordinates
 
-__all__ = ["FootholdGuard", "Footprint", "Landing", "inside_depth", "segment_entry"]
+__all__ = ["FootholdGuard", "Footprint", "Landing", "inside_depth", "segment_entry",
+           "segment_span"]
 
 
 class Footprint(NamedTuple):
@@ -72,9 +73,9 @@ class Landing(NamedTuple):
     clipped: float
 
 
-def segment_entry(x0: float, y0: float, x1: float, y1: float,
-                  footprint: Footprint) -> float | None:
-    """Where the segment p(s) = p₀ + s (p₁ − p₀), s ∈ [0, 1], enters a rectangle.
+def segment_span(x0: float, y0: float, x1: float, y1: float,
+                 footprint: Footprint) -> tuple[float, float] | None:
+    """Where the segment p(s) = p₀ + s (p₁ − p₀), s ∈ [0, 1], is inside a rectangle.
 
     Slab method in the rectangle's frame: per axis the interval of s inside the slab
     |e·(p(s) − c)| ≤ h, intersected over both axes and [0, 1].
@@ -87,8 +88,9 @@ def segment_entry(x0: float, y0: float, x1: float, y1: float,
         footprint: The rectangle.
 
     Returns:
-        The entry parameter s_in ∈ [0, 1] (0 when the start is inside), or None when the
-        segment misses the rectangle.
+        (s_in, s_out) ⊆ [0, 1], the parameters at which the segment enters and leaves the
+        rectangle (s_in = 0 when the start is inside, s_out = 1 when the end is), or None
+        when the segment misses it.
     """
     f = footprint
     # Start and direction in the rectangle's frame.
@@ -108,7 +110,14 @@ def segment_entry(x0: float, y0: float, x1: float, y1: float,
         lo, hi = max(lo, a), min(hi, b)
         if lo > hi:
             return None
-    return lo
+    return lo, hi
+
+
+def segment_entry(x0: float, y0: float, x1: float, y1: float,
+                  footprint: Footprint) -> float | None:
+    """Where the segment p₀ → p₁ enters a rectangle: s_in of :func:`segment_span`, or None."""
+    span = segment_span(x0, y0, x1, y1, footprint)
+    return None if span is None else span[0]
 
 
 def inside_depth(x: float, y: float, footprint: Footprint) -> float:
@@ -209,7 +218,8 @@ class FootholdGuard:
 
         With ``behind`` > 0 the ray starts that far behind the point, so a point already
         inside a footprint (up to ``behind`` past its entry) gets a negative distance: how
-        far it went in.
+        far it went in. A footprint the ray leaves before the point is behind it: passed,
+        not in the way.
 
         Returns:
             (distance [m], the box that ends it or −1).
@@ -220,7 +230,9 @@ class FootholdGuard:
         x1, y1 = x0 + length * c, y0 + length * s
         best, box = horizon, -1
         for i, footprint in enumerate(footprints):
-            entry = segment_entry(x0, y0, x1, y1, footprint)
-            if entry is not None and entry * length - behind < best:
-                best, box = entry * length - behind, i
+            span = segment_span(x0, y0, x1, y1, footprint)
+            if span is None or span[1] * length < behind:
+                continue
+            if span[0] * length - behind < best:
+                best, box = span[0] * length - behind, i
         return best, box
