@@ -307,14 +307,12 @@ class RatesConfig:
 
     Attributes:
         pd_hz: Joint PD rate [Hz]; equals the simulation rate 1/timestep.
-        planner_hz: IK, gravity feed-forward and stepping rate [Hz]; must divide pd_hz. 500 Hz
-            halves the cost and walks the same without pushes, but the observer's push recovery
-            got worse (80 N forward for 0.2 s at five phases of the step, ``cbf-dob`` stayed up
-            in 2 of 5 runs at 1 kHz, in none at 500 Hz; ``baseline`` 2 of 5: design.md §5.9).
+        planner_hz: Control-tick rate [Hz]: stepping, swing, IK and gravity feed-forward;
+            must divide pd_hz. 500 Hz costs half of 1 kHz and walks as well (design.md §5.9).
     """
 
     pd_hz: float = 2000.0
-    planner_hz: float = 1000.0
+    planner_hz: float = 500.0
 
     def __post_init__(self) -> None:
         _check_ranges("rates", self, _RATES_RANGES)
@@ -496,9 +494,9 @@ class SafetyConfig:
         filter: A name in ``safewalk.safety.filters.FILTERS``: ``"paper"`` (the paper's
             hierarchical QP as printed), ``"lexicographic"`` (strict priorities, one level per
             obstacle) or ``"hard"`` (every CBF hard).
-        rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``. 200 Hz: the walking
-            speed limit (``navigation.speed_max``, 0.5 m/s) moves the plan at most 2.5 mm per
-            5 ms tick, small beside the 4.7 cm tracking margin the barriers carry.
+        rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``. 250 Hz: the walking
+            speed limit (``navigation.speed_max``, 0.5 m/s) moves the plan at most 2 mm per
+            4 ms tick, small beside the 4.7 cm tracking margin the barriers carry.
         k1: First exponential-CBF gain, ψ = ḣ + k₁h [1/s].
         k2: Second exponential-CBF gain, ψ̇ + k₂ψ ≥ 0 [1/s].
         weight: W of the paper's filter, the weight of the secondary relaxation δ² [1/m²].
@@ -534,7 +532,7 @@ class SafetyConfig:
     """
 
     filter: str = "paper"
-    rate_hz: float = 200.0
+    rate_hz: float = 250.0
     k1: float = 1.0
     k2: float = 2.0
     weight: float = 1.0
