@@ -4,9 +4,9 @@ A Bezier curve of degree n in Bernstein form is
 
     B(s) = Σ_{i=0}^{n} C(n, i) sⁱ (1 − s)^{n−i} c_i,   s ∈ [0, 1].
 
-The swing trajectory runs in the control loop (≈1 kHz) with fixed control points, so it
-converts its curves once to the power basis (:func:`bezier_to_power`) and evaluates value and
-slope together by Horner's rule in plain Python floats: a few µs instead of ~20 µs of small
+The swing trajectory runs in the control loop (500 Hz by default) with fixed control points,
+so it converts its curves once to the power basis (:func:`bezier_to_power`) and evaluates value
+and slope together by Horner's rule in plain Python floats: a few µs instead of ~20 µs of small
 numpy calls in Bernstein form (the form the tests check it against).
 """
 
