@@ -179,7 +179,7 @@ class VideoRecorder:
         crf: H.264 constant rate factor (lower is better quality and larger files).
         full_quality: Draw shadows and the floor's reflection in video frames too, and
             anti-alias them with the model's multisampling. Off by default: with Mesa's
-            software renderer on one core a 480×360 frame takes ~45 ms so, ~90 ms with the
+            software renderer on one core a 480×360 frame takes ~45 ms without them, ~90 ms with the
             model's 4× multisampling and ~450 ms with shadows and reflection too (shadows
             ~300 ms). Snapshots always draw all three, with a renderer of their own.
 
@@ -229,7 +229,6 @@ class VideoRecorder:
         # Snapshots for figures are anti-aliased: their renderer is opened at the first one.
         self._snapshot_renderer: mujoco.Renderer | None = (
             self._renderer if full_quality else None)
-        self._closed = False
 
     def __enter__(self) -> VideoRecorder:
         return self
@@ -254,7 +253,6 @@ class VideoRecorder:
         if self._renderer is not None:
             self._renderer.close()
         self._renderer = self._snapshot_renderer = None
-        self._closed = True
 
     @property
     def duration_s(self) -> float:
@@ -315,7 +313,7 @@ class VideoRecorder:
             raise ValueError(f"unknown camera {camera!r}; expected track, side, top or an "
                              "MjvCamera")
         if self._snapshot_renderer is None:
-            if self._closed:
+            if self._renderer is None:
                 raise RuntimeError("the recorder is closed")
             self._snapshot_renderer = _open_renderer(self.model, self.width, self.height)
         frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
