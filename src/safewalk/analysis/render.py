@@ -120,6 +120,20 @@ def _open_renderer(model: mujoco.MjModel, width: int, height: int,
     return renderer
 
 
+def _draw(renderer: mujoco.Renderer, data: mujoco.MjData, camera: mujoco.MjvCamera,
+          full_quality: bool, out: np.ndarray) -> np.ndarray:
+    """One frame of ``data`` seen by ``camera``, rendered into ``out``.
+
+    Shadows and the floor's reflection only with ``full_quality``; anti-aliasing is the
+    renderer's own (its buffer's multisampling).
+    """
+    renderer.update_scene(data, camera=camera)
+    flags = renderer.scene.flags
+    flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = (
+        full_quality)
+    return renderer.render(out=out)
+
+
 def _free_camera(lookat: Sequence[float], distance: float, azimuth: float,
                  elevation: float) -> mujoco.MjvCamera:
     camera = mujoco.MjvCamera()
@@ -281,8 +295,10 @@ class VideoRecorder:
             self._track.lookat[:2] = target[:2]
         else:
             self._track.lookat[:2] += self._smoothing * (target[:2] - self._track.lookat[:2])
-        frame = self._render(data, self._track if self.camera == "track"
-                             else self._cameras[self.camera], self.full_quality)
+        if self._renderer is None:
+            raise RuntimeError("the recorder is closed")
+        frame = _draw(self._renderer, data, self._track if self.camera == "track"
+                      else self._cameras[self.camera], self.full_quality, self._frame)
         if self._writer is None:
             self._writer = self._open_writer()
         self._writer.add_image(frame)
@@ -316,9 +332,8 @@ class VideoRecorder:
             if self._renderer is None:
                 raise RuntimeError("the recorder is closed")
             self._snapshot_renderer = _open_renderer(self.model, self.width, self.height)
-        frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        return self._render(data, cam, full_quality=True, renderer=self._snapshot_renderer,
-                            out=frame)
+        return _draw(self._snapshot_renderer, data, cam, True,
+                     np.empty((self.height, self.width, 3), dtype=np.uint8))
 
     def write(self, path: str | os.PathLike[str]) -> Path:
         """Finish the video and write it to ``path`` atomically; the recorder then stops.
@@ -343,22 +358,6 @@ class VideoRecorder:
         encoded = Path(self._tmpdir.name) / "video.mp4"
         # Through safewalk.io: temporary file beside the destination, fsync, os.replace.
         return atomic_write_bytes(path, encoded.read_bytes())
-
-    def _render(self, data: mujoco.MjData, camera: mujoco.MjvCamera, full_quality: bool,
-                renderer: mujoco.Renderer | None = None,
-                out: np.ndarray | None = None) -> np.ndarray:
-        """One frame of ``data`` seen by ``camera``.
-
-        ``renderer`` None: the video's; ``out`` None: the video frame's buffer.
-        """
-        renderer = self._renderer if renderer is None else renderer
-        if renderer is None:
-            raise RuntimeError("the recorder is closed")
-        renderer.update_scene(data, camera=camera)
-        flags = renderer.scene.flags
-        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = (
-            full_quality)
-        return renderer.render(out=self._frame if out is None else out)
 
     def _open_writer(self) -> Any:
         import imageio_ffmpeg

@@ -17,6 +17,8 @@ from safewalk.robots.cassie.constants import FOOT_RADIUS, HOME_KEYFRAME, LEG_NAM
 from safewalk.robots.cassie.index import CassieIndex
 from safewalk.robots.cassie.model import cassie_scene_spec
 
+Vector = tuple[float, ...]
+
 
 def cassie_spec() -> mujoco.MjSpec:
     """The Menagerie Cassie scene with foot touch sensors and a dense constraint Jacobian."""
@@ -35,8 +37,6 @@ def _add_touch_sensors(spec: mujoco.MjSpec) -> None:
         spec.add_sensor(name=f"{side}-foot-touch", type=mujoco.mjtSensor.mjSENS_TOUCH,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"{side}-foot-sole")
 
-
-Vector = tuple[float, ...]
 
 
 @functools.cache
