@@ -272,7 +272,8 @@ def test_bad_numeric_option_is_one_error_line_naming_it(case, value, capsys):
 
 # A child whose command is inside a C-to-Python callback when SIGTERM comes (as numba's
 # compiler is, through llvmlite): the handler's exception is swallowed there, so the CLI must
-# re-send the signal until the command unwinds.
+# re-send the signal until the command unwinds, and keep Python's "Exception ignored" report
+# of the swallowed one off stderr.
 SIGTERM_IN_CALLBACK = """
 import ctypes, pathlib, sys, time
 import safewalk.cli.commands as commands
@@ -305,9 +306,41 @@ def test_sigterm_swallowed_in_a_callback_is_sent_again(tmp_path):
     start = time.monotonic()
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=30)
-    assert "Exception ignored" in err  # the first delivery was swallowed, as in the wild
-    assert process.returncode == 143 and err.rstrip().endswith("safewalk: error: terminated")
+    assert process.returncode == 143 and err == "safewalk: error: terminated\n"
     assert time.monotonic() - start < 10
+
+
+# A child whose command drops objects whose finalisers raise: a termination swallowed there is
+# silent, any other error in a finaliser is still reported.
+UNRAISABLE_IN_FINALISERS = """
+import sys
+import safewalk.cli.commands as commands
+from safewalk.cli import main
+
+cli_main = sys.modules["safewalk.cli.main"]  # the module, which the package's `main` shadows
+
+class Raises:
+    def __init__(self, error):
+        self.error = error
+    def __del__(self):
+        raise self.error
+
+def command(args):
+    Raises(cli_main._Terminated())
+    Raises(ValueError("a finaliser's own bug"))
+    return 0
+
+commands._cmd_scenario_list = command
+sys.exit(main(["scenario", "list"]))
+"""
+
+
+def test_only_a_swallowed_termination_is_kept_off_stderr():
+    done = subprocess.run([sys.executable, "-c", UNRAISABLE_IN_FINALISERS],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0
+    assert done.stderr.count("Exception ignored") == 1
+    assert "a finaliser's own bug" in done.stderr and "_Terminated" not in done.stderr
 
 
 # --------------------------------------------------------------------------------------------

@@ -78,11 +78,18 @@ def _sigterm_unwinds() -> Any:
     """Turn SIGTERM into an exception while the command runs (main thread only).
 
     An exception raised by a signal handler while C code is calling back into Python is
-    swallowed (seen: numba compiling through llvmlite's ctypes callbacks printed "Exception
-    ignored" and the run went on). So each delivery also re-sends SIGTERM after
-    `_SIGTERM_RETRY_S`, until the stack has unwound and the timer is cancelled.
+    swallowed (seen: numba compiling through llvmlite's ctypes callbacks, and llvmlite's
+    ``__del__``, went on running). So each delivery also re-sends SIGTERM after
+    `_SIGTERM_RETRY_S`, until the stack has unwound and the timer is cancelled; and while the
+    command runs, Python's report of such a swallowed `_Terminated` ("Exception ignored in",
+    a traceback on stderr) is dropped, other unraisable exceptions still being reported.
     """
     timers: list[threading.Timer] = []
+    report_unraisable = sys.unraisablehook
+
+    def drop_swallowed_termination(unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, _Terminated):
+            report_unraisable(unraisable)
 
     def handler(signum: int, frame: object) -> NoReturn:
         timer = threading.Timer(_SIGTERM_RETRY_S, os.kill, (os.getpid(), signal.SIGTERM))
@@ -96,12 +103,14 @@ def _sigterm_unwinds() -> Any:
     except ValueError:  # not the main thread: leave signals alone
         yield
         return
+    sys.unraisablehook = drop_swallowed_termination
     try:
         yield
     finally:
         for timer in timers:
             timer.cancel()
         signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = report_unraisable
 
 
 def main(argv: Sequence[str] | None = None) -> int:
