@@ -67,6 +67,25 @@ def test_jacobians_match_finite_differences(setup):
     kin.update(data)
 
 
+def test_line_foot_rows_are_the_foot_jacobians_about_the_line_axes(setup):
+    scene, kin, data = setup
+    kin.update(data)
+    for leg in range(2):
+        pos, rot, line = kin.foot_jac_pos[leg], kin.foot_jac_rot[leg], kin.foot_line[leg]
+        assert line[2] == 0.0 and np.linalg.norm(line) == pytest.approx(1.0)
+        pitch_axis = np.cross([0.0, 0.0, 1.0], line)  # z × line, horizontal, normal to it
+        axes = kin.foot_orientation_rows(leg)
+        np.testing.assert_allclose(axes, [[0.0, 0.0, 1.0], pitch_axis], atol=1e-15)
+        np.testing.assert_allclose(kin.contact_rows(leg),
+                                   np.vstack((pos, axes @ rot)), atol=1e-14)
+        np.testing.assert_allclose(kin.feedforward_extra_rows(leg), (line @ rot)[None, :],
+                                   atol=1e-14)
+        out = np.full((5, scene.model.nv), np.nan)
+        assert kin.contact_rows(leg, out=out) is out and np.array_equal(out,
+                                                                        kin.contact_rows(leg))
+        np.testing.assert_array_equal(kin.contact_rows(leg, full=True), np.vstack((pos, rot)))
+
+
 def test_loop_rows_are_the_connect_jacobian(setup):
     scene, kin, _ = setup
     model = scene.model

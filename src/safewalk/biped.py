@@ -126,17 +126,24 @@ class Biped(Protocol):
             leg: The stance leg.
             full: All six rows of the foot's pose (the feed-forward's rows), instead of the
                 rows the contact holds in the IK (a line foot leaves its roll free).
-            out: An array to fill instead of a new one.
+            out: An array to fill.
 
         Returns:
-            The rows, (k, nv).
+            The rows, (k, nv): ``out``, or an array the caller must not keep or write (it may
+            be a buffer the next ``update`` refills).
         """
 
     def feedforward_extra_rows(self, leg: int) -> FloatArray:
-        """Rows the single-support feed-forward holds beyond the IK contact rows (p, nv)."""
+        """Rows the single-support feed-forward holds beyond the IK contact rows (p, nv).
+
+        Not to be kept or written: it may be a buffer the next ``update`` refills.
+        """
 
     def foot_orientation_rows(self, leg: int) -> FloatArray:
-        """Axes (k, 3) of a swing foot's orientation task (a line foot's roll is left free)."""
+        """Axes (k, 3) of a swing foot's orientation task (a line foot's roll is left free).
+
+        Not to be kept or written: it may be a buffer the next ``update`` refills.
+        """
 
     def passive_motors(self, stance: int | None) -> NDArray[np.bool_]:
         """Motors that take no feed-forward torque with ``stance`` on the floor (None: both)."""

@@ -15,6 +15,8 @@ from numba import types as nt
 F1 = nt.float64[::1]
 #: float64 matrix, C-contiguous.
 F2 = nt.float64[:, ::1]
+#: float64 3-d array, C-contiguous (a stack of matrices, one per leg).
+F3 = nt.float64[:, :, ::1]
 #: float64 matrix, any layout (a strided view such as MuJoCo's per-contact frames).
 F2_ANY = nt.float64[:, :]
 #: Read-only float64 vector, C-contiguous (arrays whose write flag the caller cleared).

@@ -34,6 +34,7 @@ from safewalk.robots.cassie.constants import (
 )
 from safewalk.robots.cassie.index import CassieIndex
 from safewalk.robots.cassie.kernels import (
+    line_foot_rows_nb,
     measured_state_nb,
     rigid_feet_nb,
     rigid_qpos_nb,
@@ -105,6 +106,11 @@ class CassieBiped:
         self.frozen_rows = np.zeros((4, nv))
         self.frozen_rows[np.arange(4), index.spring_dofs] = 1.0
         self._touch = np.zeros(2)
+        # Per leg, refilled by each update: the five stance rows, the roll row and the axes of
+        # the foot orientation task (`line_foot_rows_nb`).
+        self._stance_rows = np.zeros((2, 5, nv))
+        self._roll_rows = np.zeros((2, 1, nv))
+        self._orientation_axes = np.zeros((2, 2, 3))
         self._mass_matrix = np.zeros((nv, nv))
         self._motor_jac = np.zeros((2, 3, _MOTORS_PER_LEG))
         if model.neq != 4 or np.any(model.eq_type != mujoco.mjtEq.mjEQ_CONNECT):
@@ -170,6 +176,8 @@ class CassieBiped:
         for k in range(2):
             mujoco.mj_jac(m, data, self.foot_jac_pos[k], self.foot_jac_rot[k],
                           self.foot_pos[k], self._foot_bodies[k])
+        line_foot_rows_nb(self.foot_jac_pos, self.foot_jac_rot, self.foot_line,
+                          self._stance_rows, self._roll_rows, self._orientation_axes)
         # The swing feet with each leg's springs at zero (tarsus from the rigid knee map).
         rigid = self._rigid
         rigid_qpos_nb(data.qpos, self._spring_qpos, self._knee_qpos, self._tarsus_qpos,
@@ -198,33 +206,34 @@ class CassieBiped:
             out: Optional array of shape (6, nv) or (5, nv) to fill.
 
         Returns:
-            Rows of shape (6, nv) or (5, nv).
+            Rows of shape (6, nv) or (5, nv): ``out``; else a new array (``full``) or the five
+            rows' buffer, refilled by each update.
         """
-        rows = out if out is not None else np.empty((6 if full else 5, self.nv))
+        if not full:
+            rows = self._stance_rows[leg]
+            if out is None:
+                return rows
+            out[:] = rows
+            return out
+        rows = out if out is not None else np.empty((6, self.nv))
         rows[0:3] = self.foot_jac_pos[leg]
-        rot = self.foot_jac_rot[leg]
-        if full:
-            rows[3:6] = rot
-        else:
-            # Yaw: the world-z row; pitch: about z × line = (−line_y, line_x, 0).
-            line = self.foot_line[leg]
-            rows[3] = rot[2]
-            np.multiply(rot[1], line[0], out=rows[4])
-            rows[4] -= line[1] * rot[0]
+        rows[3:6] = self.foot_jac_rot[leg]
         return rows
 
     def feedforward_extra_rows(self, leg: int) -> np.ndarray:
-        """The roll about the foot line, (1, nv): with it the feed-forward holds all six rows."""
-        return (self.foot_line[leg] @ self.foot_jac_rot[leg])[None, :]
+        """The roll about the foot line, (1, nv): with it the feed-forward holds all six rows.
+
+        A buffer refilled by each update.
+        """
+        return self._roll_rows[leg]
 
     def foot_orientation_rows(self, leg: int) -> np.ndarray:
         """Yaw and pitch axes (2, 3) for a foot's orientation task (roll left free).
 
         Yaw about world z; pitch about z × line = (−line_y, line_x, 0), the axis
-        :meth:`contact_rows` uses too.
+        :meth:`contact_rows` uses too. A buffer refilled by each update.
         """
-        line = self.foot_line[leg]
-        return np.array(((0.0, 0.0, 1.0), (-line[1], line[0], 0.0)))
+        return self._orientation_axes[leg]
 
     def passive_motors(self, stance: int | None) -> np.ndarray:
         """The stance toe in single support; no motor in double support."""

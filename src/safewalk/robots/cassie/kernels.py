@@ -2,9 +2,9 @@
 
 Each control tick the biped turns MuJoCo's body, joint and geom frames into its state arrays.
 Done as a dozen small numpy calls this cost more than the MuJoCo calls themselves (Python
-overhead per call, not arithmetic), so the array work runs in two numba kernels around the one
-``mj_kinematics`` of the spring-free copy. Inputs are MjData's own arrays (float64,
-C-contiguous); outputs are written in place; nothing is allocated.
+overhead per call, not arithmetic), so the array work runs in numba kernels around MuJoCo's
+Jacobians and the one ``mj_kinematics`` of the spring-free copy. Inputs are MjData's own
+arrays (float64, C-contiguous); outputs are written in place; nothing is allocated.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-from safewalk.kernel_types import F1, F2, F8, I1, I8
+from safewalk.kernel_types import F1, F2, F3, F8, I1, I8
 from safewalk.robots.cassie.constants import KNEE_MOTOR
 
 # Half-width of the central difference of the rigid map in the swing motor Jacobian [rad].
@@ -147,6 +147,33 @@ def rigid_feet_nb(xpos: np.ndarray, xmat: np.ndarray, xquat: np.ndarray, feet: n
         _point(xpos, xmat, feet[k], foot_centre, swing_point[k])
         for i in range(4):
             swing_quat[k, i] = xquat[feet[k], i]
+
+
+@numba.njit((F3, F3, F2, F3, F3, F3), cache=True)
+def line_foot_rows_nb(foot_jac_pos: np.ndarray, foot_jac_rot: np.ndarray, foot_line: np.ndarray,
+                      stance_rows: np.ndarray, roll_rows: np.ndarray,
+                      orientation_axes: np.ndarray) -> None:
+    """Each line foot's constraint rows, from its Jacobians and its horizontal line direction l.
+
+    Per leg k: ``stance_rows[k]`` (5, nv), the foot point's three position rows, yaw (about
+    world z: the angular Jacobian's z row) and pitch about z × l = (−l_y, l_x, 0); the roll
+    about the line, lᵀ J_rot, in ``roll_rows[k]`` (1, nv); the yaw and pitch axes themselves in
+    ``orientation_axes[k]`` (2, 3). Written in place.
+    """
+    nv = foot_jac_pos.shape[2]
+    for k in range(2):
+        l0, l1, l2 = foot_line[k, 0], foot_line[k, 1], foot_line[k, 2]
+        for c in range(nv):
+            for i in range(3):
+                stance_rows[k, i, c] = foot_jac_pos[k, i, c]
+            r0, r1, r2 = foot_jac_rot[k, 0, c], foot_jac_rot[k, 1, c], foot_jac_rot[k, 2, c]
+            stance_rows[k, 3, c] = r2
+            stance_rows[k, 4, c] = r1 * l0 - l1 * r0
+            roll_rows[k, 0, c] = l0 * r0 + l1 * r1 + l2 * r2
+        orientation_axes[k, 0, 0], orientation_axes[k, 0, 1], orientation_axes[k, 0, 2] = (
+            0.0, 0.0, 1.0)
+        orientation_axes[k, 1, 0], orientation_axes[k, 1, 1], orientation_axes[k, 1, 2] = (
+            -l1, l0, 0.0)
 
 
 @numba.njit((F2, I1, I8, F8, F1, F1, F2), cache=True)
