@@ -24,7 +24,7 @@ PACKAGE = SRC / "safewalk"
 MATH_LAYERS = ("safewalk.gait", "safewalk.safety", "safewalk.estimation", "safewalk.wbc")
 # Also MuJoCo-free: the behaviour stage and the small shared modules everything may use.
 MUJOCO_FREE = (*MATH_LAYERS, "safewalk.behaviour", "safewalk.biped", "safewalk.config",
-               "safewalk.faults", "safewalk.geometry", "safewalk.methods",
+               "safewalk.faults", "safewalk.geometry", "safewalk.methods", "safewalk.ranges",
                "safewalk.percepts")
 ABOVE_MATH = ("safewalk.control", "safewalk.robots", "safewalk.runner", "safewalk.world",
               "safewalk.analysis", "safewalk.experiments", "safewalk.cli")

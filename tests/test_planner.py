@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from safewalk.config import ControllerConfig, SafetyConfig
+from safewalk.config import ControllerConfig, RatesConfig, SafetyConfig
 from safewalk.safety.filters import FILTERS
 from safewalk.safety.planner import SafetyPlanner
 
@@ -106,9 +106,13 @@ def test_bad_safety_config_names_the_key(kwargs, key):
         SafetyConfig(**kwargs)
 
 
-def test_safety_rate_must_divide_planner_rate():
-    with pytest.raises(ValueError, match=r"controller\.safety\.rate_hz"):
+def test_safety_rate_must_divide_the_behaviour_rate():
+    with pytest.raises(ValueError, match=r"controller\.safety\.rate_hz must divide "
+                                         r"controller\.rates\.behaviour_hz"):
         ControllerConfig(safety=SafetyConfig(rate_hz=300.0))
+    with pytest.raises(ValueError, match=r"controller\.safety\.rate_hz"):
+        ControllerConfig(rates=RatesConfig(behaviour_hz=125.0))
+    ControllerConfig(rates=RatesConfig(behaviour_hz=500.0), safety=SafetyConfig(rate_hz=500.0))
 
 
 def test_fixed_order_overrides_the_learnt_one():

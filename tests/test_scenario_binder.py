@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from safewalk.config import HlipConfig, Range
+from safewalk.config import HlipConfig
+from safewalk.ranges import Range
 from safewalk.scenario import (
     Scenario,
     ScenarioError,
@@ -74,6 +75,7 @@ def test_controller_unknown_table_hint(tmp_path):
      ("gains.swing_kp = [1.0, 2.0, 3.0, 4.0, -5.0]", "controller.gains.swing_kp",
       "each entry a value in [0, 100000] N·m/rad"),
      ("rates.planner_hz = 700.0", "controller.rates.planner_hz", "divide"),
+     ("rates.behaviour_hz = 300.0", "controller.rates.behaviour_hz", "divide"),
      ("hlip = 3", "controller.hlip", "table")],
 )
 def test_controller_bad_values(tmp_path, line, key, expect):

@@ -13,55 +13,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal, get_args
 
+from safewalk.ranges import Range, out_of_range, positive
 from safewalk.safety.filters import FILTERS
 
 
-@dataclass(frozen=True)
-class Range:
-    """The accepted interval of one parameter: [low, high], or (low, high] if ``open_low``.
-
-    The bounds are generous physical plausibility limits (a COM height of 1e300 m is a typo,
-    not an experiment), not tuning advice.
-    """
-
-    low: float
-    high: float
-    unit: str = ""
-    open_low: bool = False
-
-    def contains(self, value: float) -> bool:
-        """Whether ``value`` lies in the interval (NaN never does)."""
-        above = value > self.low if self.open_low else value >= self.low
-        return bool(above and value <= self.high)
-
-    def __str__(self) -> str:
-        bracket = "(" if self.open_low else "["
-        unit = f" {self.unit}" if self.unit else ""
-        return f"{bracket}{self.low:g}, {self.high:g}]{unit}"
-
-
-def positive(high: float, unit: str = "") -> Range:
-    """The range (0, high]."""
-    return Range(0.0, high, unit, open_low=True)
-
-
-def out_of_range(config: object, ranges: Mapping[str, Range]) -> tuple[str, str] | None:
-    """The first field of ``config`` outside its range, and why; None if all are inside.
-
-    A field is a number or a tuple of numbers; each must be finite and in its range (so a range
-    open at infinity means "no upper limit", not that infinity is a value).
-
-    Returns:
-        ``(key, message)``, the message reading ``must have a value in [low, high] unit, got
-        value``; or None.
-    """
-    for key, bounds in ranges.items():
-        value = getattr(config, key)
-        values = value if isinstance(value, tuple) else (value,)
-        if not all(math.isfinite(v) and bounds.contains(v) for v in values):
-            entries = "each entry " if isinstance(value, tuple) else ""
-            return key, f"must have {entries}a value in {bounds}, got {value!r}"
-    return None
+def _require_divides(slow: str, slow_hz: float, fast: str, fast_hz: float) -> None:
+    """Raise a ValueError naming both keys unless ``fast_hz`` / ``slow_hz`` is an integer ≥ 1."""
+    ratio = fast_hz / slow_hz
+    if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+        raise ValueError(f"controller.{slow} must divide controller.{fast}")
 
 
 def _check_ranges(owner: str, config: object, ranges: Mapping[str, Range]) -> None:
@@ -104,7 +64,7 @@ _NAVIGATION_RANGES = {
     "turn_step_max": Range(0.0, 0.4, "rad"), "turn_in_place": Range(0.0, math.pi, "rad"),
     "turn_min_distance": Range(0.0, 100.0, "m"),
 }
-_RATES_RANGES = {"pd_hz": positive(1e5, "Hz"), "planner_hz": positive(1e5, "Hz")}
+_RATES_RANGES = {key: positive(1e5, "Hz") for key in ("pd_hz", "planner_hz", "behaviour_hz")}
 _PROBE_RANGES = {
     "standoff": positive(1.0, "m"), "kick_depth": positive(0.5, "m"),
     "max_reach": positive(1.0, "m"), "kick_apex_height": positive(0.5, "m"),
@@ -309,16 +269,20 @@ class RatesConfig:
         pd_hz: Joint PD rate [Hz]; equals the simulation rate 1/timestep.
         planner_hz: Control-tick rate [Hz]: stepping, swing, IK and gravity feed-forward;
             must divide pd_hz. 500 Hz costs half of 1 kHz and walks as well (design.md §5.9).
+        behaviour_hz: Behaviour rate [Hz]: box perception, probing, navigation, the safety
+            planner's reference and interaction sensing, the command held in between; must
+            divide planner_hz. 250 Hz, the safety planner's rate (design.md §5.9).
     """
 
     pd_hz: float = 2000.0
     planner_hz: float = 500.0
+    behaviour_hz: float = 250.0
 
     def __post_init__(self) -> None:
         _check_ranges("rates", self, _RATES_RANGES)
-        ratio = self.pd_hz / self.planner_hz
-        if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
-            raise ValueError("controller.rates.planner_hz must divide controller.rates.pd_hz")
+        _require_divides("rates.planner_hz", self.planner_hz, "rates.pd_hz", self.pd_hz)
+        _require_divides("rates.behaviour_hz", self.behaviour_hz, "rates.planner_hz",
+                         self.planner_hz)
 
 
 @dataclass(frozen=True)
@@ -494,7 +458,7 @@ class SafetyConfig:
         filter: A name in ``safewalk.safety.filters.FILTERS``: ``"paper"`` (the paper's
             hierarchical QP as printed), ``"lexicographic"`` (strict priorities, one level per
             obstacle) or ``"hard"`` (every CBF hard).
-        rate_hz: Planner rate [Hz]; must divide ``rates.planner_hz``. 250 Hz: the walking
+        rate_hz: Planner rate [Hz]; must divide ``rates.behaviour_hz``. 250 Hz: the walking
             speed limit (``navigation.speed_max``, 0.5 m/s) moves the plan at most 2 mm per
             4 ms tick, small beside the 4.7 cm tracking margin the barriers carry.
         k1: First exponential-CBF gain, ψ = ḣ + k₁h [1/s].
@@ -635,9 +599,8 @@ class ControllerConfig:
     route: RouteConfig = field(default_factory=RouteConfig)
 
     def __post_init__(self) -> None:
-        ratio = self.rates.planner_hz / self.safety.rate_hz
-        if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
-            raise ValueError("controller.safety.rate_hz must divide controller.rates.planner_hz")
+        _require_divides("safety.rate_hz", self.safety.rate_hz, "rates.behaviour_hz",
+                         self.rates.behaviour_hz)
         # The Q-filter runs once per step: a cutoff at or above the step-rate Nyquist frequency
         # 1/(2T) has no meaning (``docs/design.md`` §4.5).
         period = self.hlip.t_ssp + self.hlip.t_dsp

@@ -1,7 +1,8 @@
 """Where to walk: probing first (if any), then the goal, through the CBF safety planner (if any).
 
-The behaviour stage turns the task into a velocity command for the stepping law, every control
-tick, in the heading frame:
+The behaviour stage turns the task into a velocity command for the stepping law, every behaviour
+tick (``controller.rates.behaviour_hz``; the control ticks in between hold it), in the heading
+frame:
 
 * **probe** (the safety methods, with boxes): walk to a standoff in front of each box and kick
   it (``safewalk.behaviour.probe``); the kick reaches the gait as a `KickRequest`.
@@ -43,7 +44,7 @@ ForwardCap = Callable[[NDArray[np.float64]], float]
 
 
 class VelocityCommand(NamedTuple):
-    """The behaviour's output of one control tick.
+    """The behaviour's output of one behaviour tick.
 
     Attributes:
         velocity: Desired velocity, heading frame (sagittal, lateral) (2,) [m/s].
@@ -70,7 +71,9 @@ REST = VelocityCommand(np.zeros(2), "goal", None, None, None, None)
 
 
 class Behaviour:
-    """Probing, goal navigation and the safety planner, scheduled into one command per tick.
+    """Probing, goal navigation and the safety planner, scheduled into one command a tick.
+
+    One command per behaviour tick (``controller.rates.behaviour_hz``).
 
     Args:
         goal: Goal x, y [m].
@@ -79,7 +82,7 @@ class Behaviour:
         probe: The probing state machine, or None.
         probe_config: Probing parameters (the kick's reach and height), with ``probe``.
         safety: The CBF safety planner, or None.
-        safety_every: Control ticks per safety-planner tick.
+        safety_every: Behaviour ticks per safety-planner tick.
         n_boxes: Number of boxes.
         priority: The barrier order, highest priority first (the estimated masses'), asked
             at each safety-planner tick; None: the boxes' index order.

@@ -120,7 +120,7 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
         detour = Detour(cfg.route, np.asarray(scenario.goal), cfg.navigation.goal_tolerance,
                         safety.keepout_radii, wall_keepouts)
     behaviour = Behaviour(np.asarray(scenario.goal), frame, cfg.navigation, probe, cfg.probe,
-                          safety, round(cfg.rates.planner_hz / cfg.safety.rate_hz),
+                          safety, round(cfg.rates.behaviour_hz / cfg.safety.rate_hz),
                           len(obstacles), priority=priority, hard=hard, detour=detour,
                           goal_yaw=scenario.goal_yaw)
     box_contact = None
@@ -146,4 +146,5 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
                              perception, composition,
                              round(cfg.rates.pd_hz / cfg.rates.planner_hz), sim_dt,
                              box_contact, stand=cfg.navigation.stand,
-                             turn_step_max=cfg.navigation.turn_step_max)
+                             turn_step_max=cfg.navigation.turn_step_max,
+                             behaviour_every=round(cfg.rates.planner_hz / cfg.rates.behaviour_hz))

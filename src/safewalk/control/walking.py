@@ -13,11 +13,13 @@ values handed on are checked finite (``safewalk.faults``):
 
     robot state (Biped.update)
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
-      → behaviour: probing / goal / safety planner → velocity command, heading to face
-        (a swing that starts turns the heading frame towards it)             [navigation]
-      → interaction sensing (while probing)
-      → box contact (optional, after probing): the plan's speed cap ahead of the feet,
-        push pokes, the push in the H-LIP, the observers' gate (BoxContact, CorrectionGate)
+      → behaviour tick (every ``behaviour_every`` ticks, its command held in between):
+        box perception → probing / goal / safety planner → velocity command, heading to
+        face (a swing that starts turns the heading frame towards it)         [navigation]
+        → interaction sensing (while probing) → push pokes (after probing)
+      → box contact (optional, after probing): the plan's speed cap ahead of the feet (in
+        the behaviour tick), the push in the H-LIP, the observers' gate (BoxContact,
+        CorrectionGate)
       → stepping law: step of the current swing (SteppingLaw.plan)            [gait]
       → swing reference (GaitScheduler) → whole-body controller → joint targets  [wbc]
       → TickRecord
@@ -88,6 +90,8 @@ class WalkingController:
             place.
         turn_step_max: Largest turn of the heading per step towards the command's heading
             [rad] (``safewalk.behaviour.heading``).
+        behaviour_every: Control ticks per behaviour tick (``_behave``): the walking ticks in
+            between hold its command. After standing, the first walking tick is one.
 
     Attributes:
         heading: The pelvis yaw the whole-body controller tracks now [rad]: the heading
@@ -103,7 +107,7 @@ class WalkingController:
                  perception: Callable[[mujoco.MjData], BoxView] | None,
                  composition: Composition, control_every: int, sim_dt: float,
                  box_contact: BoxContact | None = None, stand: bool = False,
-                 turn_step_max: float = 0.0) -> None:
+                 turn_step_max: float = 0.0, behaviour_every: int = 1) -> None:
         self.robot = robot
         self.servos = servos
         self.frame = frame
@@ -116,6 +120,7 @@ class WalkingController:
         self.composition = composition
         self.control_every = control_every
         self.control_dt = control_every * sim_dt
+        self.behaviour_every = behaviour_every
         if box_contact is not None and perception is None:
             raise ValueError("the box-contact stage needs the boxes' perception")
         self.box_contact = box_contact
@@ -129,6 +134,8 @@ class WalkingController:
         self._targets: JointTargets | None = None
         self._command: VelocityCommand = REST
         self._data: mujoco.MjData | None = None
+        self._ticks = 0  # control ticks so far
+        self._behaviour_due = 0  # the tick count from which the next behaviour tick is due
 
     @property
     def tau(self) -> np.ndarray:
@@ -148,6 +155,7 @@ class WalkingController:
         self.gait.reset(robot.time, self.frame, robot.com, robot.pivot)
         self.behaviour.reset(self.gait.walk_start_time, robot.pelvis_xy)
         self._command = REST
+        self._ticks = self._behaviour_due = 0
 
     def read_motors(self, data: mujoco.MjData) -> None:
         """Take in the torques the servos applied in the last completed simulation step."""
@@ -182,6 +190,7 @@ class WalkingController:
         if not (all_finite(data.qpos) and all_finite(data.qvel)):
             raise ControlFault("physics", f"non-finite robot state at t = {data.time:.4f} s")
         self._data = data
+        self._ticks += 1
         self.robot.update(data)
         step = None
         mode = self.gait.state.mode
@@ -313,6 +322,36 @@ class WalkingController:
             return
         self._start_swing()
 
+    def _behave(self, box_contact: BoxContact | None) -> VelocityCommand:
+        """A behaviour tick: perceive, command, interaction sensing, push poke.
+
+        The boxes are perceived for the box-contact stage and the behaviour; while probing,
+        the interaction stage takes in the probe's boxes and the swing leg's joint PD torque.
+
+        Args:
+            box_contact: The box-contact stage, if on now (after probing).
+
+        Returns:
+            The velocity command, held until the next behaviour tick.
+        """
+        robot, state = self.robot, self.gait.state
+        if box_contact is not None:
+            box_contact.perceive(self._perceive())
+        forward_cap = (box_contact.forward_cap if box_contact is not None
+                       and box_contact.config.slow_horizon > 0.0 else None)
+        command = self.behaviour.command(robot.time, robot.pelvis_xy, state.step_count,
+                                         self._perceive, forward_cap)
+        require_finite("navigation", "desired velocity [m/s]", command.velocity)
+        if self.interaction is not None and command.probe is not None:
+            targets = self._targets
+            assert command.boxes is not None and targets is not None  # the probe's, last tick's
+            pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(state.swing)]
+            self.interaction.update(state.stance, command.boxes, command.probe.measured_box,
+                                    pd_torque, targets.swing_error)
+        if box_contact is not None and box_contact.config.push_pokes:
+            command = box_contact.poke(command, robot.com, state.step_count)
+        return command
+
     def _walk_tick(self) -> StepPlan | None:
         """Single support: the stepping law places the swing foot, the WBC tracks it.
 
@@ -329,25 +368,13 @@ class WalkingController:
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
         box_contact = self.box_contact if not self.behaviour.probing else None
-        if box_contact is not None:
-            box_contact.perceive(self._perceive())
-        forward_cap = (box_contact.forward_cap if box_contact is not None
-                       and box_contact.config.slow_horizon > 0.0 else None)
-        command = self.behaviour.command(robot.time, robot.pelvis_xy, state.step_count,
-                                         self._perceive, forward_cap)
-        require_finite("navigation", "desired velocity [m/s]", command.velocity)
-        if self.interaction is not None and command.probe is not None:
-            targets = self._targets
-            assert command.boxes is not None and targets is not None  # the probe's, last tick's
-            pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(swing)]
-            self.interaction.update(stance, command.boxes, command.probe.measured_box,
-                                    pd_torque, targets.swing_error)
+        if self._ticks >= self._behaviour_due:
+            self._behaviour_due = self._ticks + self.behaviour_every
+            self._command = self._behave(box_contact)
+        command = self._command
         accel = (0.0, 0.0)
         if box_contact is not None:
             accel = box_contact.push_acceleration(robot.swing_point[swing])
-            if box_contact.config.push_pokes:
-                command = box_contact.poke(command, robot.com, state.step_count)
-        self._command = command
         x_pre = stepping.preimpact(frame, robot.com, robot.com_velocity, pivot, state.step_time,
                                    accel)
         gate = stepping.gate

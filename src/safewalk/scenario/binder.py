@@ -8,7 +8,7 @@ widened to ``float`` and an array to a tuple. The dataclass's own ``__post_init_
 values; a :class:`ScenarioError` it raises keeps its key path below the table's, and a plain
 ``ValueError`` whose message starts with the dotted key (the :mod:`safewalk.config` style) is
 placed at that key. :func:`check_ranges` is the ``__post_init__`` check of the intervals a
-dataclass declares with :class:`safewalk.config.Range`.
+dataclass declares with :class:`safewalk.ranges.Range`.
 
 Every error is a :class:`ScenarioError` at a key path; the loader adds the source and line.
 """
@@ -24,7 +24,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
-from safewalk.config import Range, out_of_range
+from safewalk.ranges import Range, out_of_range
 from safewalk.scenario.errors import KeyPath, ScenarioError
 
 __all__ = ["build", "check_ranges", "coerce", "describe", "did_you_mean", "unknown_key_error"]

@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from safewalk.config import Range, positive
+from safewalk.ranges import Range, positive
 from safewalk.scenario.binder import check_ranges
 from safewalk.scenario.errors import ScenarioError
 from safewalk.scenario.loader import read_document
