@@ -96,7 +96,10 @@ def test_the_behaviour_runs_at_its_rate_and_its_command_is_held_between(behaviou
     behaviour.command = counted
     episode.on_step = lambda data: ticks.append(
         (controller.record.t, controller.record.command, controller.record.gait.mode))
-    assert episode.run()["status"] == "timeout"
+    summary = episode.run()
+    assert summary["status"] == "timeout"
+    assert summary["rates_hz"] == {"pd": 2000.0, "planner": 500.0, "behaviour": behaviour_hz,
+                                   "safety": None}
     walking = [(t, c) for t, c, mode in ticks if mode == "walk"]
     assert len(walking) > 500
     every = round(controller.control_dt ** -1 / behaviour_hz)

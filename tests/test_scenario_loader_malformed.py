@@ -41,7 +41,7 @@ STRINGS = [p for p, v in leaves(BASE) if isinstance(v, str)]
 FLAGS = [p for p, v in leaves(BASE) if isinstance(v, bool)]
 # Keys that are lengths, masses, durations or rates: none may be negative or zero.
 POSITIVE = [p for p in NUMBERS if p[-1] in ("duration_s", "mass_kg", "pd_hz", "planner_hz",
-                                            "rate_hz", "t_ssp", "z0")
+                                            "behaviour_hz", "rate_hz", "t_ssp", "z0")
             or (len(p) > 2 and p[-2] == "size")]
 ARRAYS = [("goal",), ("start",), ("obstacles", 0, "position"), ("obstacles", 1, "size"),
           ("pushes", 0, "force_n"), ("controller", "hlip", "lqr_q"),

@@ -269,9 +269,9 @@ class RatesConfig:
         pd_hz: Joint PD rate [Hz]; equals the simulation rate 1/timestep.
         planner_hz: Control-tick rate [Hz]: stepping, swing, IK and gravity feed-forward;
             must divide pd_hz. 500 Hz costs half of 1 kHz and walks as well (design.md §5.9).
-        behaviour_hz: Behaviour rate [Hz]: box perception, probing, navigation, the safety
-            planner's reference and interaction sensing, the command held in between; must
-            divide planner_hz. 250 Hz, the safety planner's rate (design.md §5.9).
+        behaviour_hz: Behaviour rate [Hz]: box perception, probing, navigation and the
+            safety planner's reference, the command held in between (interaction sensing
+            runs at planner_hz in kicks); must divide planner_hz. 250 Hz (design.md §5.9).
     """
 
     pd_hz: float = 2000.0

@@ -140,7 +140,9 @@ def build_controller(scene: Scene, scenario: Scenario, method: MethodSpec, seed:
     composition = Composition(
         probing=probing, safety_filter=cfg.safety.filter if safety is not None else None,
         planner_margins=tuple(safety.margins) if safety is not None else None,
-        dob=stepping.dob, control_hz=cfg.rates.planner_hz, pd_hz=cfg.rates.pd_hz)
+        dob=stepping.dob, control_hz=cfg.rates.planner_hz, pd_hz=cfg.rates.pd_hz,
+        behaviour_hz=cfg.rates.behaviour_hz,
+        safety_hz=cfg.safety.rate_hz if safety is not None else None)
     servos = PdServos(scene.model, robot.gear, robot.ctrl_max)
     return WalkingController(robot, servos, frame, gait, stepping, wbc, behaviour, interaction,
                              perception, composition,

@@ -80,6 +80,8 @@ class Composition(NamedTuple):
         dob: The observers' configuration, or None without observers.
         control_hz: Rate of the control tick [Hz].
         pd_hz: Rate of the joint PD [Hz].
+        behaviour_hz: Rate of the behaviour (navigation, probing, box perception) [Hz].
+        safety_hz: Rate of the safety planner [Hz], or None without it.
     """
 
     probing: bool
@@ -88,3 +90,5 @@ class Composition(NamedTuple):
     dob: DobConfig | None
     control_hz: float
     pd_hz: float
+    behaviour_hz: float
+    safety_hz: float | None

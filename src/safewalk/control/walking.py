@@ -16,7 +16,9 @@ values handed on are checked finite (``safewalk.faults``):
       → behaviour tick (every ``behaviour_every`` ticks, its command held in between):
         box perception → probing / goal / safety planner → velocity command, heading to
         face (a swing that starts turns the heading frame towards it)         [navigation]
-        → interaction sensing (while probing) → push pokes (after probing)
+        → push pokes (after probing)
+      → interaction sensing (while probing: at behaviour ticks, and at every tick of a
+        kick or settle, on that tick's perceived boxes)
       → box contact (optional, after probing): the plan's speed cap ahead of the feet (in
         the behaviour tick), the push in the H-LIP, the observers' gate (BoxContact,
         CorrectionGate)
@@ -322,35 +324,46 @@ class WalkingController:
             return
         self._start_swing()
 
-    def _behave(self, box_contact: BoxContact | None) -> VelocityCommand:
-        """A behaviour tick: perceive, command, interaction sensing, push poke.
-
-        The boxes are perceived for the box-contact stage and the behaviour; while probing,
-        the interaction stage takes in the probe's boxes and the swing leg's joint PD torque.
+    def _behave(self, box_contact: BoxContact | None,
+                boxes: BoxView | None) -> VelocityCommand:
+        """A behaviour tick: perceive, command, push poke.
 
         Args:
             box_contact: The box-contact stage, if on now (after probing).
+            boxes: This tick's perceived boxes, if already perceived (while probing); else the
+                stages perceive them here.
 
         Returns:
             The velocity command, held until the next behaviour tick.
         """
         robot, state = self.robot, self.gait.state
+        perceive = self._perceive if boxes is None else lambda: boxes
         if box_contact is not None:
-            box_contact.perceive(self._perceive())
+            box_contact.perceive(perceive())
         forward_cap = (box_contact.forward_cap if box_contact is not None
                        and box_contact.config.slow_horizon > 0.0 else None)
         command = self.behaviour.command(robot.time, robot.pelvis_xy, state.step_count,
-                                         self._perceive, forward_cap)
+                                         perceive, forward_cap)
         require_finite("navigation", "desired velocity [m/s]", command.velocity)
-        if self.interaction is not None and command.probe is not None:
-            targets = self._targets
-            assert command.boxes is not None and targets is not None  # the probe's, last tick's
-            pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(state.swing)]
-            self.interaction.update(state.stance, command.boxes, command.probe.measured_box,
-                                    pd_torque, targets.swing_error)
         if box_contact is not None and box_contact.config.push_pokes:
             command = box_contact.poke(command, robot.com, state.step_count)
         return command
+
+    def _sense(self, boxes: BoxView) -> None:
+        """Interaction sensing of a probing tick: the boxes and the swing leg's PD torque.
+
+        At each behaviour tick, and at every control tick while the probe measures a box
+        (kicks and settles): the masses come from the estimator's force and velocity samples
+        of each kick, and at the behaviour's rate a kick gives half as many (design.md §5.9).
+        """
+        probe, targets, robot = self._command.probe, self._targets, self.robot
+        if self.interaction is None or probe is None:
+            return
+        assert targets is not None  # last tick's
+        state = self.gait.state
+        pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(state.swing)]
+        self.interaction.update(state.stance, boxes, probe.measured_box, pd_torque,
+                                targets.swing_error)
 
     def _walk_tick(self) -> StepPlan | None:
         """Single support: the stepping law places the swing foot, the WBC tracks it.
@@ -367,10 +380,18 @@ class WalkingController:
         frame = self.frame  # after the touchdown: a new swing may have turned it
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
-        box_contact = self.box_contact if not self.behaviour.probing else None
-        if self._ticks >= self._behaviour_due:
+        probing = self.behaviour.probing
+        box_contact = self.box_contact if not probing else None
+        due = self._ticks >= self._behaviour_due
+        held = self._command.probe
+        measuring = held is not None and held.measured_box is not None
+        boxes = (self._perceive() if probing and self.interaction is not None
+                 and (due or measuring) else None)
+        if due:
             self._behaviour_due = self._ticks + self.behaviour_every
-            self._command = self._behave(box_contact)
+            self._command = self._behave(box_contact, boxes)
+        if boxes is not None:
+            self._sense(boxes)
         command = self._command
         accel = (0.0, 0.0)
         if box_contact is not None:

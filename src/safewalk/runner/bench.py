@@ -69,6 +69,7 @@ def bench(scenario: Scenario, seconds: float = 5.0, repeats: int = 3, method: st
         "status": status,
         "pd_hz": pd_hz,
         "planner_hz": timed.controller.rates.planner_hz,
+        "behaviour_hz": timed.controller.rates.behaviour_hz,
         "us_per_step_stack": 1e6 / (rtf_stack * pd_hz),
         "us_per_step_raw": 1e6 / (rtf_raw * pd_hz),
     }

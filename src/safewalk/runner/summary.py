@@ -98,7 +98,8 @@ def build_summary(scenario: Scenario, method: str, seed: int, status: str, wall:
         "max_joint_torque_per_motor_nm": metrics.max_torque.round(2).tolist(),
         "pushes": [{"start_s": p.start_s, "duration_s": p.duration_s,
                     "force_n": list(p.force_n)} for p in scenario.pushes],
-        "rates_hz": {"pd": composition.pd_hz, "planner": composition.control_hz},
+        "rates_hz": {"pd": composition.pd_hz, "planner": composition.control_hz,
+                     "behaviour": composition.behaviour_hz, "safety": composition.safety_hz},
         "versions": {"safewalk": safewalk.__version__, "mujoco": mujoco.__version__,
                      "python": platform.python_version(), "numpy": np.__version__},
     }
