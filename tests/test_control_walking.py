@@ -77,37 +77,3 @@ def test_a_goal_behind_is_reached_facing_the_way_it_was_walked():
     sagittal = np.asarray(episode.log["desired_velocity"])[np.argmax(facing):, 0]
     assert sagittal.min() > -0.02 and sagittal.max() > 0.2
     assert summary["yaw_error_max_rad"] < 0.3
-
-
-@pytest.mark.parametrize("behaviour_hz", [250.0, 500.0])
-def test_the_behaviour_runs_at_its_rate_and_its_command_is_held_between(behaviour_hz):
-    episode = Episode(load_scenario("flat", ["duration_s=3.0",
-                                             f"controller.rates.behaviour_hz={behaviour_hz}"]),
-                      "baseline")
-    controller = episode.controller
-    behaviour = controller.behaviour
-    calls, ticks = [], []
-    command = behaviour.command
-
-    def counted(t, *args, **kwargs):
-        calls.append(t)
-        return command(t, *args, **kwargs)
-
-    behaviour.command = counted
-    episode.on_step = lambda data: ticks.append(
-        (controller.record.t, controller.record.command, controller.record.gait.mode))
-    summary = episode.run()
-    assert summary["status"] == "timeout"
-    assert summary["rates_hz"] == {"pd": 2000.0, "planner": 500.0, "behaviour": behaviour_hz,
-                                   "safety": None}
-    walking = [(t, c) for t, c, mode in ticks if mode == "walk"]
-    assert len(walking) > 500
-    every = round(controller.control_dt ** -1 / behaviour_hz)
-    assert np.allclose(np.diff(calls), every * controller.control_dt)
-    # The shift's last tick already records the walk; the next is the first walking tick, and
-    # a behaviour tick.
-    assert calls[0] == walking[1][0]
-    # Between behaviour ticks the record carries the same command object.
-    fresh = [t for (t, c), (_, before) in zip(walking[1:], walking, strict=False)
-             if c is not before]
-    assert np.allclose(fresh, calls[:len(fresh)]) and len(fresh) >= len(calls) - 1

@@ -13,8 +13,8 @@ values handed on are checked finite (``safewalk.faults``):
 
     robot state (Biped.update)
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
-      → behaviour tick (every ``behaviour_every`` ticks, its command held in between):
-        box perception → probing / goal / safety planner → velocity command, heading to
+      → behaviour stage (BehaviourStage: a behaviour tick every ``behaviour_every`` ticks,
+        its command held in between): box perception → probing / goal / safety planner → velocity command, heading to
         face (a swing that starts turns the heading frame towards it)         [navigation]
         → push pokes (after probing)
       → interaction sensing (while probing: at behaviour ticks, and at every tick of a
@@ -39,10 +39,11 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from safewalk.behaviour.command import REST, Behaviour, VelocityCommand
+from safewalk.behaviour.command import Behaviour
 from safewalk.behaviour.detour import DetourReport
 from safewalk.behaviour.heading import heading_between, turn_step
 from safewalk.biped import LEFT, RIGHT, Biped
+from safewalk.control.behaviour_stage import BehaviourStage
 from safewalk.control.contact import BoxContact
 from safewalk.control.record import Composition, GaitSnapshot, TickRecord
 from safewalk.estimation.interaction import InteractionReport, InteractionSensing
@@ -92,8 +93,8 @@ class WalkingController:
             place.
         turn_step_max: Largest turn of the heading per step towards the command's heading
             [rad] (``safewalk.behaviour.heading``).
-        behaviour_every: Control ticks per behaviour tick (``_behave``): the walking ticks in
-            between hold its command. After standing, the first walking tick is one.
+        behaviour_every: Control ticks per behaviour tick (``BehaviourStage``): the walking
+            ticks in between hold its command. After standing, the first walking tick is one.
 
     Attributes:
         heading: The pelvis yaw the whole-body controller tracks now [rad]: the heading
@@ -122,7 +123,6 @@ class WalkingController:
         self.composition = composition
         self.control_every = control_every
         self.control_dt = control_every * sim_dt
-        self.behaviour_every = behaviour_every
         if box_contact is not None and perception is None:
             raise ValueError("the box-contact stage needs the boxes' perception")
         self.box_contact = box_contact
@@ -134,10 +134,10 @@ class WalkingController:
         self._stand_after_step = 0  # the step count from which the robot may stand again
         self.record: TickRecord | None = None
         self._targets: JointTargets | None = None
-        self._command: VelocityCommand = REST
         self._data: mujoco.MjData | None = None
         self._ticks = 0  # control ticks so far
-        self._behaviour_due = 0  # the tick count from which the next behaviour tick is due
+        self._schedule = BehaviourStage(robot, behaviour, interaction, box_contact,
+                                        self._perceive, behaviour_every)
 
     @property
     def tau(self) -> np.ndarray:
@@ -156,8 +156,8 @@ class WalkingController:
         self.stepping.reset()
         self.gait.reset(robot.time, self.frame, robot.com, robot.pivot)
         self.behaviour.reset(self.gait.walk_start_time, robot.pelvis_xy)
-        self._command = REST
-        self._ticks = self._behaviour_due = 0
+        self._schedule.reset()
+        self._ticks = 0
 
     def read_motors(self, data: mujoco.MjData) -> None:
         """Take in the torques the servos applied in the last completed simulation step."""
@@ -207,7 +207,7 @@ class WalkingController:
             self.robot.time, self.heading,
             GaitSnapshot(state.mode, state.stance, state.step_count, state.last_step,
                          state.last_pivot, state.swing_target),
-            self.robot.com.copy(), self._command, step, self._targets,
+            self.robot.com.copy(), self._schedule.command, step, self._targets,
             interaction.snapshot() if interaction is not None else None,
             self.stepping.dob_estimate, self.behaviour.probing, self.behaviour.probe_done_time)
         self._command_servos(data)
@@ -263,10 +263,11 @@ class WalkingController:
 
     def _start_swing(self) -> None:
         robot, gait = self.robot, self.gait
-        heading = self._command.heading
+        heading = self._schedule.command.heading
         self._turn(self.frame.yaw if heading is None
                    else turn_step(self.frame.yaw, heading, self.turn_step_max))
-        gait.start_swing(self.frame, robot.swing_point[gait.state.swing], self._command.kick)
+        gait.start_swing(self.frame, robot.swing_point[gait.state.swing],
+                         self._schedule.command.kick)
         self.stepping.start_step(robot.time, robot.com[:2].copy())
         if self.box_contact is not None:
             self.box_contact.swing_started(gait.kicking, gait.state.step_count)
@@ -311,7 +312,7 @@ class WalkingController:
                  if stepping.observers is not None else None)
         realised = self.frame.to_local(robot.pivot[new][:2] - robot.pivot[old][:2])
         stepping.touchdown(robot.time, self.frame, x_pre, realised, robot.com[:2].copy(),
-                           self._command.velocity)
+                           self._schedule.command.velocity)
         if gait.switch_stance(realised, robot.pivot[new]):
             self.behaviour.kick_finished()
         if (self.stand and self.behaviour.at_rest(robot.time, robot.pelvis_xy)
@@ -323,47 +324,6 @@ class WalkingController:
             gait.begin_stand(robot.time, robot.com, robot.com_velocity, robot.pivot)
             return
         self._start_swing()
-
-    def _behave(self, box_contact: BoxContact | None,
-                boxes: BoxView | None) -> VelocityCommand:
-        """A behaviour tick: perceive, command, push poke.
-
-        Args:
-            box_contact: The box-contact stage, if on now (after probing).
-            boxes: This tick's perceived boxes, if already perceived (while probing); else the
-                stages perceive them here.
-
-        Returns:
-            The velocity command, held until the next behaviour tick.
-        """
-        robot, state = self.robot, self.gait.state
-        perceive = self._perceive if boxes is None else lambda: boxes
-        if box_contact is not None:
-            box_contact.perceive(perceive())
-        forward_cap = (box_contact.forward_cap if box_contact is not None
-                       and box_contact.config.slow_horizon > 0.0 else None)
-        command = self.behaviour.command(robot.time, robot.pelvis_xy, state.step_count,
-                                         perceive, forward_cap)
-        require_finite("navigation", "desired velocity [m/s]", command.velocity)
-        if box_contact is not None and box_contact.config.push_pokes:
-            command = box_contact.poke(command, robot.com, state.step_count)
-        return command
-
-    def _sense(self, boxes: BoxView) -> None:
-        """Interaction sensing of a probing tick: the boxes and the swing leg's PD torque.
-
-        At each behaviour tick, and at every control tick while the probe measures a box
-        (kicks and settles): the masses come from the estimator's force and velocity samples
-        of each kick, and at the behaviour's rate a kick gives half as many (design.md §5.9).
-        """
-        probe, targets, robot = self._command.probe, self._targets, self.robot
-        if self.interaction is None or probe is None:
-            return
-        assert targets is not None  # last tick's
-        state = self.gait.state
-        pd_torque = (self.tau - targets.tau_ff)[robot.leg_motors(state.swing)]
-        self.interaction.update(state.stance, boxes, probe.measured_box, pd_torque,
-                                targets.swing_error)
 
     def _walk_tick(self) -> StepPlan | None:
         """Single support: the stepping law places the swing foot, the WBC tracks it.
@@ -380,19 +340,8 @@ class WalkingController:
         frame = self.frame  # after the touchdown: a new swing may have turned it
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
-        probing = self.behaviour.probing
-        box_contact = self.box_contact if not probing else None
-        due = self._ticks >= self._behaviour_due
-        held = self._command.probe
-        measuring = held is not None and held.measured_box is not None
-        boxes = (self._perceive() if probing and self.interaction is not None
-                 and (due or measuring) else None)
-        if due:
-            self._behaviour_due = self._ticks + self.behaviour_every
-            self._command = self._behave(box_contact, boxes)
-        if boxes is not None:
-            self._sense(boxes)
-        command = self._command
+        box_contact = self.box_contact if not self.behaviour.probing else None
+        command = self._schedule.update(self._ticks, state, self._targets, self.tau)
         accel = (0.0, 0.0)
         if box_contact is not None:
             accel = box_contact.push_acceleration(robot.swing_point[swing])
