@@ -77,7 +77,7 @@ def test_while_a_box_is_measured_sensing_runs_every_tick_on_its_own_percept():
         robot.time = 0.002 * tick
         stage.update(tick, STATE, TARGETS, tau)
     assert len(behaviour.calls) == 4 and len(interaction.updates) == 8 and len(seen) == 8
-    boxes, measured, pd_torque = interaction.updates[0]
+    _, measured, pd_torque = interaction.updates[0]
     assert measured == 0 and np.array_equal(pd_torque, tau[5:] - 1.0)  # the swing leg's PD
 
 

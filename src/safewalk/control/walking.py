@@ -14,9 +14,9 @@ values handed on are checked finite (``safewalk.faults``):
     robot state (Biped.update)
       → gait clock: touchdown? (GaitScheduler) → stepping update (SteppingLaw.touchdown)
       → behaviour stage (BehaviourStage: a behaviour tick every ``behaviour_every`` ticks,
-        its command held in between): box perception → probing / goal / safety planner → velocity command, heading to
-        face (a swing that starts turns the heading frame towards it)         [navigation]
-        → push pokes (after probing)
+        its command held in between): box perception → probing / goal / safety planner
+        → velocity command, heading to face (a swing that starts turns the heading frame
+        towards it) → push pokes (after probing)                              [navigation]
       → interaction sensing (while probing: at behaviour ticks, and at every tick of a
         kick or settle, on that tick's perceived boxes)
       → box contact (optional, after probing): the plan's speed cap ahead of the feet (in
