@@ -102,6 +102,8 @@ class WalkingController:
         tau: Joint torques of the last completed simulation step (nu,) [N·m].
         saturated: Whether a motor was at its limit in that step.
         record: The last control tick's record (None before the first).
+        behaviour_stage: Schedules the behaviour, interaction sensing and push pokes; its
+            ``command`` is the one the walking ticks follow.
     """
 
     def __init__(self, robot: Biped, servos: PdServos, frame: HeadingFrame, gait: GaitScheduler,
@@ -136,7 +138,7 @@ class WalkingController:
         self._targets: JointTargets | None = None
         self._data: mujoco.MjData | None = None
         self._ticks = 0  # control ticks so far
-        self._schedule = BehaviourStage(robot, behaviour, interaction, box_contact,
+        self.behaviour_stage = BehaviourStage(robot, behaviour, interaction, box_contact,
                                         self._perceive, behaviour_every)
 
     @property
@@ -156,7 +158,7 @@ class WalkingController:
         self.stepping.reset()
         self.gait.reset(robot.time, self.frame, robot.com, robot.pivot)
         self.behaviour.reset(self.gait.walk_start_time, robot.pelvis_xy)
-        self._schedule.reset()
+        self.behaviour_stage.reset()
         self._ticks = 0
 
     def read_motors(self, data: mujoco.MjData) -> None:
@@ -207,7 +209,7 @@ class WalkingController:
             self.robot.time, self.heading,
             GaitSnapshot(state.mode, state.stance, state.step_count, state.last_step,
                          state.last_pivot, state.swing_target),
-            self.robot.com.copy(), self._schedule.command, step, self._targets,
+            self.robot.com.copy(), self.behaviour_stage.command, step, self._targets,
             interaction.snapshot() if interaction is not None else None,
             self.stepping.dob_estimate, self.behaviour.probing, self.behaviour.probe_done_time)
         self._command_servos(data)
@@ -263,11 +265,11 @@ class WalkingController:
 
     def _start_swing(self) -> None:
         robot, gait = self.robot, self.gait
-        heading = self._schedule.command.heading
+        heading = self.behaviour_stage.command.heading
         self._turn(self.frame.yaw if heading is None
                    else turn_step(self.frame.yaw, heading, self.turn_step_max))
         gait.start_swing(self.frame, robot.swing_point[gait.state.swing],
-                         self._schedule.command.kick)
+                         self.behaviour_stage.command.kick)
         self.stepping.start_step(robot.time, robot.com[:2].copy())
         if self.box_contact is not None:
             self.box_contact.swing_started(gait.kicking, gait.state.step_count)
@@ -312,7 +314,7 @@ class WalkingController:
                  if stepping.observers is not None else None)
         realised = self.frame.to_local(robot.pivot[new][:2] - robot.pivot[old][:2])
         stepping.touchdown(robot.time, self.frame, x_pre, realised, robot.com[:2].copy(),
-                           self._schedule.command.velocity)
+                           self.behaviour_stage.command.velocity)
         if gait.switch_stance(realised, robot.pivot[new]):
             self.behaviour.kick_finished()
         if (self.stand and self.behaviour.at_rest(robot.time, robot.pelvis_xy)
@@ -341,7 +343,7 @@ class WalkingController:
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
         box_contact = self.box_contact if not self.behaviour.probing else None
-        command = self._schedule.update(self._ticks, state, self._targets, self.tau)
+        command = self.behaviour_stage.update(self._ticks, state, self._targets, self.tau)
         accel = (0.0, 0.0)
         if box_contact is not None:
             accel = box_contact.push_acceleration(robot.swing_point[swing])

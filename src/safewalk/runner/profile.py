@@ -25,7 +25,7 @@ STAGES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     # The joint PD runs inside the physics step (safewalk.robots.servos).
     ("physics and joint PD", "", ("_step1", "_step2", "_steps")),
     ("robot state", "controller.robot", ("update",)),
-    ("perception", "controller", ("_perceive",)),
+    ("perception", "controller.behaviour_stage", ("perceive",)),
     ("estimation", "controller.interaction", ("update", "finish_box")),
     ("safety planner", "controller.behaviour.safety", ("step",)),
     ("behaviour", "controller.behaviour", ("command", "kick_finished")),
