@@ -56,6 +56,11 @@ class BehaviourStage:
         self.command: VelocityCommand = REST
         self._due = 0  # the control tick from which the next behaviour tick is due
 
+    @property
+    def contact_stage(self) -> BoxContact | None:
+        """The box-contact stage if it is on now: after probing (else None)."""
+        return None if self.behaviour.probing else self.box_contact
+
     def reset(self) -> None:
         """Before an episode: no command yet, the first walking tick a behaviour tick."""
         self.command = REST
@@ -83,7 +88,7 @@ class BehaviourStage:
                  and (due or measuring) else None)
         if due:
             self._due = tick + self.every
-            self.command = self._behave(state, None if probing else self.box_contact, boxes)
+            self.command = self._behave(state, self.contact_stage, boxes)
         if boxes is not None:
             self._sense(state, boxes, targets, tau)
         return self.command

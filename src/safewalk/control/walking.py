@@ -139,7 +139,7 @@ class WalkingController:
         self._data: mujoco.MjData | None = None
         self._ticks = 0  # control ticks so far
         self.behaviour_stage = BehaviourStage(robot, behaviour, interaction, box_contact,
-                                        self._perceive, behaviour_every)
+                                              self._perceive, behaviour_every)
 
     @property
     def tau(self) -> np.ndarray:
@@ -342,7 +342,7 @@ class WalkingController:
         frame = self.frame  # after the touchdown: a new swing may have turned it
         stance, swing = state.stance, state.swing
         pivot = robot.pivot[stance]
-        box_contact = self.box_contact if not self.behaviour.probing else None
+        box_contact = self.behaviour_stage.contact_stage
         command = self.behaviour_stage.update(self._ticks, state, self._targets, self.tau)
         accel = (0.0, 0.0)
         if box_contact is not None:
