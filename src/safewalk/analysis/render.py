@@ -193,9 +193,9 @@ class VideoRecorder:
         crf: H.264 constant rate factor (lower is better quality and larger files).
         full_quality: Draw shadows and the floor's reflection in video frames too, and
             anti-alias them with the model's multisampling. Off by default: with Mesa's
-            software renderer on one core a 480×360 frame takes ~45 ms without them, ~90 ms with the
-            model's 4× multisampling and ~450 ms with shadows and reflection too (shadows
-            ~300 ms). Snapshots always draw all three, with a renderer of their own.
+            software renderer on one core a 480×360 frame takes ~45 ms without them, ~90 ms
+            with the model's 4× multisampling and ~450 ms with shadows and reflection too
+            (shadows ~300 ms). Snapshots always draw all three, with a renderer of their own.
 
     Raises:
         RenderError: No OpenGL backend is usable here.

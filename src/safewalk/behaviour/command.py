@@ -71,7 +71,7 @@ REST = VelocityCommand(np.zeros(2), "goal", None, None, None, None)
 
 
 class Behaviour:
-    """Probing, goal navigation and the safety planner, scheduled into one command a tick.
+    """Probing, goal navigation and the safety planner, scheduled into one command.
 
     One command per behaviour tick (``controller.rates.behaviour_hz``).
 

@@ -120,9 +120,10 @@ class BehaviourStage:
                tau: np.ndarray) -> None:
         """Interaction sensing of a probing tick: the boxes and the swing leg's PD torque."""
         probe = self.command.probe
-        if self.interaction is None or probe is None:
+        if probe is None:
             return
-        assert targets is not None  # a walking tick follows the shift's
+        # update() senses only with an interaction stage, and after the shift's targets.
+        assert self.interaction is not None and targets is not None
         pd_torque = (tau - targets.tau_ff)[self.robot.leg_motors(state.swing)]
         self.interaction.update(state.stance, boxes, probe.measured_box, pd_torque,
                                 targets.swing_error)

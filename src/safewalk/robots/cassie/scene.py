@@ -38,7 +38,6 @@ def _add_touch_sensors(spec: mujoco.MjSpec) -> None:
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"{side}-foot-sole")
 
 
-
 @functools.cache
 def _sole_sites() -> tuple[tuple[str, Vector, Vector, Vector], ...]:
     """Each foot's sole site: (side, position, quaternion, half sizes) in the foot body's frame.
