@@ -7,6 +7,15 @@ import numpy as np
 import pytest
 
 from safewalk.runner import Episode, run_episode
+from safewalk.runner.episode import (
+    CHECK_FLOOR,
+    CHECK_LOW,
+    CHECK_NON_FINITE,
+    CHECK_OK,
+    CHECK_SPEED,
+    CHECK_WARNING,
+    state_check_nb,
+)
 from safewalk.scenario import load_scenario
 
 SUMMARY_KEYS = {
@@ -121,3 +130,44 @@ def test_video_rendering_is_timed_apart_from_the_simulation(tmp_path):
 def test_no_video_no_render_time(short_walk):
     summary, _ = short_walk
     assert "render_time_s" not in summary
+
+
+def _state_check_reference(qpos, qvel, warnings, bad, max_speed, fall_height, geom1, geom2,
+                           floor, watched):
+    """The checks of `state_check_nb` in plain numpy, in the same order."""
+    if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+        return CHECK_NON_FINITE, -1
+    if np.abs(qvel).max(initial=0.0) > max_speed:
+        return CHECK_SPEED, -1
+    hits = np.flatnonzero(warnings[bad] > 0)
+    if hits.size:
+        return CHECK_WARNING, int(hits[0])
+    if qpos[2] < fall_height:
+        return CHECK_LOW, -1
+    for g1, g2 in zip(geom1, geom2, strict=True):
+        other = g2 if g1 == floor else g1 if g2 == floor else None
+        if other is not None and watched[other]:
+            return CHECK_FLOOR, int(other)
+    return CHECK_OK, -1
+
+
+@pytest.mark.parametrize("case", range(200))
+def test_state_check_kernel_matches_the_reference(case):
+    rng = np.random.default_rng(case)
+    qpos = rng.normal(0.0, 1.0, 9)
+    qpos[2] = rng.uniform(0.4, 1.0)
+    qvel = rng.normal(0.0, 30.0, 8)
+    if case % 7 == 0:
+        (qpos if case % 2 else qvel)[rng.integers(8)] = rng.choice([np.nan, np.inf, -np.inf])
+    # MuJoCo's warning counts are a strided int32 view: the kernel takes any layout.
+    warnings = np.zeros((8, 2), np.int32)[:, 0]
+    if case % 5 == 0:
+        warnings[rng.integers(8)] = 1
+    bad = np.array([1, 2, 3, 5], np.int64)
+    ncon = int(rng.integers(0, 6))
+    pairs = rng.integers(0, 6, (ncon, 2)).astype(np.int32)
+    watched = rng.random(6) < 0.4
+    geom1, geom2 = pairs[:, 0].copy(), pairs[:, 1].copy()
+    got = state_check_nb(qpos, qvel, warnings, bad, 60.0, 0.55, geom1, geom2, ncon, 0, watched)
+    assert got == _state_check_reference(qpos, qvel, warnings, bad, 60.0, 0.55, geom1, geom2, 0,
+                                         watched)

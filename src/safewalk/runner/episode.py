@@ -26,6 +26,7 @@ MuJoCo's contact forces are read here for metrics only; the controller never see
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -35,8 +36,8 @@ import numba
 import numpy as np
 
 from safewalk.control.factory import build_controller
-from safewalk.faults import ControlFault, all_finite, max_abs
-from safewalk.kernel_types import B1, I1_32_ANY, I8
+from safewalk.faults import ControlFault, max_abs
+from safewalk.kernel_types import B1, F1, F8, I1, I1_32_ANY, I8
 from safewalk.methods import method_spec
 from safewalk.runner.metrics import LOG_RATE_HZ, EpisodeAccount
 from safewalk.runner.summary import build_summary, fall_cause, status_detail, warnings
@@ -49,27 +50,64 @@ FALL_HEIGHT = 0.55  # pelvis height below which the robot has fallen [m]
 DIVERGED_SPEED = 100.0  # generalised velocity magnitude that counts as divergence
 # MuJoCo's warnings that mean the simulation became invalid. On a bad acceleration MuJoCo
 # resets the state to the model's default pose and goes on, so a finite state alone is no proof.
-# Keyed by the warnings' integer values: indexing a numpy array with an enum member costs
-# its __index__ call, twice a plain int's (0.8 against 0.3 µs).
+# Keyed by the warnings' integer values, which the compiled check takes as an array.
 _BAD_STATE_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad qpos",
     int(mujoco.mjtWarning.mjWARN_BADQVEL): "bad qvel",
     int(mujoco.mjtWarning.mjWARN_BADQACC): "bad qacc (MuJoCo reset the state)",
     int(mujoco.mjtWarning.mjWARN_BADCTRL): "bad ctrl",
 }
+_BAD_STATE_CODES = np.array(list(_BAD_STATE_WARNINGS), dtype=np.int64)
+_NO_GEOMS = np.zeros(0, dtype=np.int32)  # the contact geoms when there is no contact
 
-@numba.njit((I1_32_ANY, I1_32_ANY, I8, I8, B1), cache=True)
-def first_floor_contact(geom1: np.ndarray, geom2: np.ndarray, ncon: int, floor: int,
-                        watched: np.ndarray) -> int:
-    """The first geom in contact with ``floor`` that ``watched`` flags, or −1.
+# Codes of `state_check_nb`: the state is valid and the robot up, or the first reason it is not,
+# divergence before a fall (a blown-up state may also lie on the floor).
+CHECK_OK, CHECK_NON_FINITE, CHECK_SPEED, CHECK_WARNING, CHECK_LOW, CHECK_FLOOR = range(6)
+
+
+@numba.njit((F1, F1, I1_32_ANY, I1, F8, F8, I1_32_ANY, I1_32_ANY, I8, I8, B1), cache=True)
+def state_check_nb(qpos: np.ndarray, qvel: np.ndarray, warnings: np.ndarray,
+                   bad_warnings: np.ndarray, max_speed: float, fall_height: float,
+                   geom1: np.ndarray, geom2: np.ndarray, ncon: int, floor: int,
+                   watched: np.ndarray) -> tuple[int, int]:
+    """The divergence and fall checks of a control tick in one pass.
+
+    In order: a non-finite ``qpos`` or ``qvel``; a generalised velocity |q̇_i| beyond
+    ``max_speed`` (or NaN); a MuJoCo warning of ``bad_warnings`` counted; the pelvis height
+    ``qpos[2]`` below ``fall_height`` [m]; a geom that ``watched`` flags touching ``floor``.
 
     Args:
+        qpos: ``MjData.qpos``.
+        qvel: ``MjData.qvel``.
+        warnings: ``MjData.warning.number``, the count of each MuJoCo warning.
+        bad_warnings: The warnings that mean an invalid state.
+        max_speed: Largest valid |q̇_i| [m/s or rad/s].
+        fall_height: Pelvis height below which the robot has fallen [m].
         geom1: ``MjData.contact.geom1``.
         geom2: ``MjData.contact.geom2``.
         ncon: Number of contacts.
         floor: Geom id of the floor.
-        watched: Per geom id, whether its floor contact counts.
+        watched: Per geom id, whether its floor contact counts as a fall.
+
+    Returns:
+        ``(code, detail)``: a ``CHECK_*`` code; the entry of ``bad_warnings`` for
+        ``CHECK_WARNING``, the geom for ``CHECK_FLOOR``, else −1.
     """
+    for v in qpos:
+        if not math.isfinite(v):
+            return CHECK_NON_FINITE, -1
+    speed = 0.0
+    for v in qvel:
+        if not math.isfinite(v):
+            return CHECK_NON_FINITE, -1
+        speed = max(speed, abs(v))
+    if speed > max_speed:
+        return CHECK_SPEED, -1
+    for k in range(bad_warnings.shape[0]):
+        if warnings[bad_warnings[k]] > 0:
+            return CHECK_WARNING, k
+    if qpos[2] < fall_height:
+        return CHECK_LOW, -1
     for i in range(ncon):
         if geom1[i] == floor:
             other = geom2[i]
@@ -78,8 +116,8 @@ def first_floor_contact(geom1: np.ndarray, geom2: np.ndarray, ncon: int, floor: 
         else:
             continue
         if watched[other]:
-            return other
-    return -1
+            return CHECK_FLOOR, other
+    return CHECK_OK, -1
 
 
 _NO_PUSH = np.zeros(3)
@@ -135,6 +173,10 @@ class Episode:
         self._non_foot[layout.robot_geoms] = True
         self._non_foot[layout.foot_geoms] = False
         self._floor = self.model.geom(FLOOR_GEOM).id
+        # MjData's state and warning arrays keep their buffers for the life of the data (the
+        # contact list does not: it is read each check).
+        self._qpos, self._qvel, self._warnings = (self.data.qpos, self.data.qvel,
+                                                  self.data.warning.number)
         # Called with the data after every control tick (kinematics computed), e.g. a video
         # recorder.
         self.on_step: Callable[[mujoco.MjData], None] | None = None
@@ -169,22 +211,38 @@ class Episode:
                 force += push.force_n
         return force
 
-    def _fall_reason(self) -> str:
-        """Why the robot counts as fallen, or "" if it does not."""
+    def _check(self) -> tuple[str, str]:
+        """Whether the run ends here: ``("diverged" | "fell", why)``, else ``("", "")``.
+
+        One compiled pass (`state_check_nb`) for the state's validity and the fall; the message
+        is formed only when a check fails.
+        """
         d = self.data
-        if d.qpos[2] < FALL_HEIGHT:
-            return f"pelvis height {d.qpos[2]:.3f} m below {FALL_HEIGHT} m"
-        if d.ncon == 0:
-            return ""
-        contact = d.contact
-        geom = first_floor_contact(contact.geom1, contact.geom2, d.ncon, self._floor,
-                                   self._non_foot)
-        if geom < 0:
-            return ""
-        body = self.model.body(self.model.geom_bodyid[geom]).name
-        name = self.model.geom(geom).name
-        what = f"geom '{name}'" if name else f"geom {geom}"
-        return f"robot {what} of body '{body}' touched the floor"
+        ncon = d.ncon
+        if ncon:
+            contact = d.contact
+            geom1, geom2 = contact.geom1, contact.geom2
+        else:
+            geom1 = geom2 = _NO_GEOMS
+        code, detail = state_check_nb(self._qpos, self._qvel, self._warnings, _BAD_STATE_CODES,
+                                      DIVERGED_SPEED, FALL_HEIGHT, geom1, geom2, ncon,
+                                      self._floor, self._non_foot)
+        if code == CHECK_OK:
+            return "", ""
+        if code == CHECK_NON_FINITE:
+            return "diverged", "non-finite simulation state"
+        if code == CHECK_SPEED:
+            speed = max_abs(d.qvel)
+            return "diverged", f"generalised velocity {speed:.3g} beyond {DIVERGED_SPEED:g}"
+        if code == CHECK_WARNING:
+            what = _BAD_STATE_WARNINGS[int(_BAD_STATE_CODES[detail])]
+            return "diverged", f"MuJoCo warning: {what}"
+        if code == CHECK_LOW:
+            return "fell", f"pelvis height {d.qpos[2]:.3f} m below {FALL_HEIGHT} m"
+        body = self.model.body(self.model.geom_bodyid[detail]).name
+        name = self.model.geom(detail).name
+        what = f"geom '{name}'" if name else f"geom {detail}"
+        return "fell", f"robot {what} of body '{body}' touched the floor"
 
     def run(self, progress: bool = False) -> dict[str, Any]:
         """Simulate to the end or to a terminal event; return the summary dict."""
@@ -236,16 +294,13 @@ class Episode:
                 if stop_after is not None and reached is not None and (
                         d.time >= reached + stop_after):
                     break
-                reason = self._divergence()
-                if reason:
-                    status = "diverged"
-                    # After a MuJoCo reset d.time restarted: report the last good check.
-                    fault = {"layer": "physics", "time_s": max(float(d.time), checked),
-                             "message": reason}
-                    break
-                reason = self._fall_reason()
-                if reason:
-                    status = "fell"
+                ended, reason = self._check()
+                if ended:
+                    status = ended
+                    if ended == "diverged":
+                        # After a MuJoCo reset d.time restarted: report the last good check.
+                        fault = {"layer": "physics", "time_s": max(float(d.time), checked),
+                                 "message": reason}
                     break
                 checked = float(d.time)
                 step1(m, d)
@@ -289,17 +344,3 @@ class Episode:
         for warning in summary["warnings"]:
             _LOG.warning("%s", warning)
         return summary
-
-    def _divergence(self) -> str:
-        """Why the simulation state is invalid, or "" if it is not."""
-        d = self.data
-        if not (all_finite(d.qpos) and all_finite(d.qvel)):
-            return "non-finite simulation state"
-        speed = max_abs(d.qvel)
-        if speed > DIVERGED_SPEED:
-            return f"generalised velocity {speed:.3g} beyond {DIVERGED_SPEED:g}"
-        counts = d.warning.number
-        for warning, what in _BAD_STATE_WARNINGS.items():
-            if counts[warning] > 0:
-                return f"MuJoCo warning: {what}"
-        return ""

@@ -36,7 +36,7 @@ STAGES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("control tick glue", "controller", ("tick",)),
     ("servo commands", "controller", ("_command_servos", "read_motors")),
     ("metrics and logging", "account", ("update",)),
-    ("fall and divergence checks", "", ("_divergence", "_fall_reason")),
+    ("fall and divergence checks", "", ("_check",)),
 )
 
 
