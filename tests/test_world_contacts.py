@@ -15,15 +15,24 @@ def test_pairs_kernel_keeps_robot_box_contacts_either_way_round():
     geom1 = np.array([1, 4, 0, 2, 3], dtype=np.int32)
     geom2 = np.array([3, 2, 1, 4, 4], dtype=np.int32)
     efc = np.array([0, 3, 6, -1, 9], dtype=np.int32)  # contact 3 excluded
-    pairs = robot_box_pairs_nb(geom1, geom2, efc, 5, robot_body, box)
-    assert pairs.tolist() == [[0, 0, 0], [1, 1, 1]]
+    out = np.full((5, 3), -7, dtype=np.intp)
+    k = robot_box_pairs_nb(geom1, geom2, efc, 5, robot_body, box, out)
+    assert k == 2 and out[:k].tolist() == [[0, 0, 0], [1, 1, 1]]
+    assert (out[k:] == -7).all()  # the rows beyond k are left alone
+
+
+def test_pairs_kernel_rejects_an_out_buffer_too_small():
+    table = np.full(3, -1, dtype=np.intp)
+    with pytest.raises(ValueError, match="out"):
+        robot_box_pairs_nb(np.zeros(2, np.int32), np.zeros(2, np.int32), np.zeros(2, np.int32),
+                           2, table, table, np.empty((1, 3), np.intp))
 
 
 def test_pairs_kernel_rejects_a_geom_outside_the_model():
     table = np.full(3, -1, dtype=np.intp)
     with pytest.raises(ValueError, match="outside"):
         robot_box_pairs_nb(np.array([5], np.int32), np.array([0], np.int32),
-                           np.array([0], np.int32), 1, table, table)
+                           np.array([0], np.int32), 1, table, table, np.empty((1, 3), np.intp))
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,8 @@ F1_RO = nt.Array(nt.float64, 1, "C", readonly=True)
 F2_RO = nt.Array(nt.float64, 2, "C", readonly=True)
 #: int64 vector, C-contiguous (index arrays).
 I1 = nt.int64[::1]
+#: int64 matrix, C-contiguous.
+I2 = nt.int64[:, ::1]
 #: int32 vector, any layout (MuJoCo's own index fields, such as a contact's geoms).
 I1_32_ANY = nt.int32[:]
 #: bool vector, C-contiguous.

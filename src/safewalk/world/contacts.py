@@ -21,7 +21,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from safewalk.kernel_types import I1, I1_32_ANY, I8
+from safewalk.kernel_types import I1, I1_32_ANY, I2, I8
 
 __all__ = ["ContactEvent", "ContactLedger", "robot_box_pairs_nb"]
 
@@ -31,11 +31,11 @@ MAX_EVENTS = 200
 """Events kept per episode; later ones are counted, not kept."""
 
 
-@numba.njit((I1_32_ANY, I1_32_ANY, I1_32_ANY, I8, I1, I1), cache=True)
+@numba.njit((I1_32_ANY, I1_32_ANY, I1_32_ANY, I8, I1, I1, I2), cache=True)
 def robot_box_pairs_nb(geom1: NDArray[np.int32], geom2: NDArray[np.int32],
                        efc_address: NDArray[np.int32], ncon: int,
-                       robot_body_of_geom: NDArray[np.intp],
-                       box_of_geom: NDArray[np.intp]) -> NDArray[np.intp]:
+                       robot_body_of_geom: NDArray[np.intp], box_of_geom: NDArray[np.intp],
+                       out: NDArray[np.intp]) -> int:
     """The active contacts that join a robot geom to a box geom.
 
     Args:
@@ -45,17 +45,20 @@ def robot_box_pairs_nb(geom1: NDArray[np.int32], geom2: NDArray[np.int32],
         ncon: Number of contacts.
         robot_body_of_geom: Per geom id, the robot body index it belongs to, or −1.
         box_of_geom: Per geom id, the box index it belongs to, or −1.
+        out: At least ``(ncon, 3)``; its first k rows receive (contact index, robot body
+            index, box index). A buffer the caller keeps: no array is made per call.
 
     Returns:
-        ``(k, 3)`` rows (contact index, robot body index, box index).
+        k, the number of such contacts.
 
     Raises:
-        ValueError: Mismatched tables or a geom id outside them.
+        ValueError: Mismatched tables, ``out`` too small or a geom id outside the tables.
     """
     n_geom = robot_body_of_geom.shape[0]
     if box_of_geom.shape[0] != n_geom:
         raise ValueError("robot_box_pairs_nb: mismatched geom tables")
-    out = np.empty((ncon, 3), np.intp)
+    if out.shape[0] < ncon or out.shape[1] != 3:
+        raise ValueError("robot_box_pairs_nb: out must hold (ncon, 3) rows")
     k = 0
     for i in range(ncon):
         g1, g2 = geom1[i], geom2[i]
@@ -70,7 +73,7 @@ def robot_box_pairs_nb(geom1: NDArray[np.int32], geom2: NDArray[np.int32],
             continue
         out[k, 0], out[k, 1], out[k, 2] = i, body, box
         k += 1
-    return out[:k].copy()
+    return k
 
 
 @dataclass
@@ -145,6 +148,8 @@ class ContactLedger:
         self.dropped = 0  # events beyond MAX_EVENTS
         self._open: dict[tuple[int, int], ContactEvent] = {}
         self._force = np.zeros(6)
+        # (contact, robot body, box) rows of the robot–box contacts, grown to the contact count.
+        self._pairs = np.empty((0, 3), dtype=np.intp)
 
     def update(self, data: mujoco.MjData, dt: float, probing: bool, swing: int) -> None:
         """Account for a control tick of ``dt`` [s] ending at ``data`` (a completed step).
@@ -160,18 +165,21 @@ class ContactLedger:
             for key, event in list(self._open.items()):
                 if t - event.end_s > self.merge_gap_s:
                     del self._open[key]
-        if data.ncon:
+        ncon = data.ncon
+        if ncon:
+            if ncon > self._pairs.shape[0]:
+                self._pairs = np.empty((2 * ncon, 3), dtype=np.intp)
             contact = data.contact
-            pairs = robot_box_pairs_nb(contact.geom1, contact.geom2, contact.efc_address,
-                                       data.ncon, self._robot_body_of_geom, self._box_of_geom)
-            if pairs.shape[0]:
-                self._add(data, t, dt, pairs, probing, swing)
+            k = robot_box_pairs_nb(contact.geom1, contact.geom2, contact.efc_address, ncon,
+                                   self._robot_body_of_geom, self._box_of_geom, self._pairs)
+            if k:
+                self._add(data, t, dt, self._pairs[:k].tolist(), probing, swing)
 
-    def _add(self, data: mujoco.MjData, t: float, dt: float, pairs: NDArray[np.intp],
+    def _add(self, data: mujoco.MjData, t: float, dt: float, pairs: list[list[int]],
              probing: bool, swing: int) -> None:
         force = self._force
         totals: dict[tuple[int, int], float] = {}
-        for contact, body, box in pairs.tolist():
+        for contact, body, box in pairs:
             mujoco.mj_contactForce(self.model, data, contact, force)
             key = (body, box)
             totals[key] = totals.get(key, 0.0) + float(np.linalg.norm(force[:3]))
