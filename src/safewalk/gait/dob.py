@@ -377,8 +377,10 @@ class StateDob:
         km = self.gain @ m
         # matched part d̂ = m_v · δ̂ with m_v = C M / (C M B): what B d̂ must be so that the rest
         # w⊥ = δ̂ − B d̂ leaves the pre-impact velocity of the shifted orbit unchanged.
-        self._matched = m[1] / (m[1] @ b)
-        g = -km if hold == "speed" else -self._matched - km + (km @ b) * self._matched
+        matched = m[1] / (m[1] @ b)
+        g = -km if hold == "speed" else -matched - km + (km @ b) * matched
+        # Python floats: the per-tick products on numpy scalars cost several times theirs.
+        self._matched = (float(matched[0]), float(matched[1]))
         self._g = (float(g[0]), float(g[1]))
         self.reset()
 

@@ -89,6 +89,9 @@ class SwingTrajectory:
     strike_depth: float
     ground_z: float
     _z_power: tuple[float, ...] = field(init=False, repr=False)
+    # ``start`` as Python floats: `evaluate`'s scalar math on numpy scalars costs several
+    # times as much.
+    _start_xyz: tuple[float, float, float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         start = np.array(self.start, dtype=float)
@@ -96,6 +99,8 @@ class SwingTrajectory:
             raise ValueError(f"SwingTrajectory.start must be 3 finite numbers, got {self.start!r}")
         start.flags.writeable = False
         object.__setattr__(self, "start", start)
+        object.__setattr__(self, "_start_xyz", (float(start[0]), float(start[1]),
+                                                float(start[2])))
         for name in ("apex_height", "strike_depth"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -133,7 +138,7 @@ class SwingTrajectory:
         s_unit = min(max(float(s), 0.0), 1.0)
         blend, blend_slope = _horner(_XY_BLEND_POWER, s_unit)
         z_curve, z_slope = _horner(self._z_power, s_unit)
-        x0, y0, z0 = self.start
+        x0, y0, z0 = self._start_xyz
         dx = float(target_xy[0]) - x0
         dy = float(target_xy[1]) - y0
         z_offset = z0 - self.ground_z
