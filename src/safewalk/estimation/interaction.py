@@ -140,6 +140,10 @@ class InteractionSensing:
         self.robot = robot
         self.estimator = estimator
         self._qacc = DerivativeFilter(robot.robot_nv, acceleration_cutoff_hz)
+        # Buffers of the inverse-dynamics estimate, refilled by each measuring tick: the stance
+        # foot's six rows (all dofs), and the loop and stance rows on the robot's dofs.
+        self._stance_rows = np.zeros((6, robot.nv))
+        self._constraints = np.zeros((robot.holonomic_rows.shape[0] + 6, robot.robot_nv))
 
     @property
     def order(self) -> tuple[int, ...]:
@@ -174,8 +178,10 @@ class InteractionSensing:
         foot_force = None
         if measured_box is not None:
             qacc = self._qacc.derivative
-            constraints = np.vstack((robot.holonomic_rows[:, :n],
-                                     robot.contact_rows(stance, full=True)[:, :n]))
+            constraints, n_loop = self._constraints, robot.holonomic_rows.shape[0]
+            constraints[:n_loop] = robot.holonomic_rows[:, :n]
+            constraints[n_loop:] = robot.contact_rows(stance, full=True,
+                                                      out=self._stance_rows)[:, :n]
             foot_force = contact_force_from_residual(
                 robot.mass_matrix(), qacc, robot.bias[:n], robot.applied_forces(), constraints,
                 robot.foot_jac_pos[swing][:, :n])
