@@ -50,10 +50,11 @@ _NAVIGATION, _PROBING = 0, 1
 _GOAL_SLACK = 1e-9
 
 
-def _keep_max_abs(maxima: NDArray[np.float64], values: tuple[float, float]) -> None:
+def _keep_max_abs(maxima: list[float], values: tuple[float, float]) -> None:
     """``maxima ← max(maxima, |values|)`` for two planes, a NaN sticking as in ``np.maximum``.
 
-    Scalar arithmetic: faster than numpy's call overhead on a 2-tuple.
+    Scalar arithmetic on Python floats: runs every tick, where numpy's per-element indexing
+    costs more than the math.
     """
     for k in range(2):
         magnitude = abs(values[k])
@@ -150,8 +151,8 @@ class EpisodeMetrics:
     filter_status: dict[str, int] = field(default_factory=dict)
     first_fallback_s: float | None = None
     max_slack: float = 0.0
-    max_dob_correction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
-    max_dob_estimate: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+    max_dob_correction: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    max_dob_estimate: list[float] = field(default_factory=lambda: [0.0, 0.0])
     wall_names: tuple[str, ...] = ()
     wall_min_h: NDArray[np.float64] = field(init=False)
 

@@ -299,9 +299,9 @@ def _dob_summary(composition: Composition, account: EpisodeAccount) -> dict[str,
     metrics = account.metrics
     return {"kind": cfg.kind, "cutoff_hz": cfg.cutoff_hz, "order": cfg.order,
             "hold": cfg.hold, "step_input": cfg.step_input,
-            "max_abs_correction_m": dict(zip(DOB_PLANES, metrics.max_dob_correction.tolist(),
+            "max_abs_correction_m": dict(zip(DOB_PLANES, metrics.max_dob_correction,
                                              strict=True)),
-            "max_abs_estimate_m": dict(zip(DOB_PLANES, metrics.max_dob_estimate.tolist(),
+            "max_abs_estimate_m": dict(zip(DOB_PLANES, metrics.max_dob_estimate,
                                            strict=True))}
 
 
