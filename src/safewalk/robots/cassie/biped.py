@@ -241,7 +241,10 @@ class CassieBiped:
 
     def foot_front(self, leg: int) -> np.ndarray:
         """The front end of the line foot, world x, y (2,) [m]."""
-        return self.swing_point[leg][:2] + _FOOT_FRONT_OFFSET * self.foot_line[leg][:2]
+        # On Python floats: numpy's per-call overhead on 2-vectors costs more than the math.
+        x, y, _ = self.swing_point[leg].tolist()
+        line_x, line_y, _ = self.foot_line[leg].tolist()
+        return np.array([x + _FOOT_FRONT_OFFSET * line_x, y + _FOOT_FRONT_OFFSET * line_y])
 
     def swing_motor_jacobian(self, leg: int) -> np.ndarray:
         """Foot-point Jacobian w.r.t. the leg's motors (3, 5), a buffer refilled by each call.
