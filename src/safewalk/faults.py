@@ -57,7 +57,12 @@ def require_finite(layer: str, what: str, value: np.ndarray | Sequence[float]) -
     if isinstance(value, np.ndarray):
         finite = all_finite(value)
     else:
-        finite = all(math.isfinite(v) for v in value)
+        # A loop, not all() over a generator: this runs on 2-tuples every tick.
+        finite = True
+        for v in value:
+            if not math.isfinite(v):
+                finite = False
+                break
     if not finite:
         raise ControlFault(layer, f"non-finite {what}: {np.asarray(value).tolist()}")
 
