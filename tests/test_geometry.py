@@ -12,6 +12,7 @@ from safewalk.geometry import (
     HeadingFrame,
     quat_mul,
     quat_yaw,
+    vector_norm,
     wrap_angle,
     yaw_quat,
 )
@@ -63,3 +64,11 @@ def test_quat_mul_is_mujocos_product(a, b):
     expected = np.zeros(4)
     mujoco.mju_mulQuat(expected, a, b)
     np.testing.assert_allclose(quat_mul(a, b), expected, atol=1e-15)
+
+
+def test_vector_norm_is_numpys_to_the_bit():
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 5):
+        for _ in range(500):
+            v = rng.normal(0.0, 10.0 ** rng.uniform(-6, 3), n)
+            assert vector_norm(v) == float(np.linalg.norm(v))

@@ -42,6 +42,15 @@ def quat_mul(a: Coordinates, b: Coordinates) -> NDArray[np.float64]:
                      a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0))
 
 
+def vector_norm(v: NDArray[np.float64]) -> float:
+    """‖v‖ of a float vector, as ``np.linalg.norm(v)`` computes it: √(v · v), to the bit.
+
+    The same BLAS dot product and a correctly rounded square root, without the wrapper's
+    checks and dispatch (a few µs on a 2-vector, where this runs every tick).
+    """
+    return math.sqrt(v.dot(v))
+
+
 def quat_yaw(q: Coordinates) -> float:
     """Yaw angle [rad] of a quaternion (heading of the body x axis in the world xy plane).
 

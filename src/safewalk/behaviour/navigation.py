@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from safewalk.config import NavigationConfig
-from safewalk.geometry import HeadingFrame
+from safewalk.geometry import HeadingFrame, vector_norm
 
 
 class Navigator:
@@ -63,7 +63,7 @@ class Navigator:
         rate-limited command come to rest at the target instead of overshooting it.
         """
         error = np.asarray(target) - position
-        distance = float(np.linalg.norm(error))
+        distance = vector_norm(error)
         if distance < 1e-9:
             return self.limit(t, np.zeros(2), frame)
         speed = min(self.config.kp * distance, math.sqrt(self.config.accel_max * distance))

@@ -28,7 +28,7 @@ import numpy as np
 
 from safewalk.biped import LEFT, RIGHT
 from safewalk.config import ProbeConfig
-from safewalk.geometry import HeadingFrame
+from safewalk.geometry import HeadingFrame, vector_norm
 
 
 @dataclass
@@ -130,7 +130,7 @@ class ProbePlanner:
             self._order = [int(i) for i in np.argsort(distance)]
             self._start = np.array(pelvis[:2], float)
         if self.boxes_done and not self.done:
-            if np.linalg.norm(self._start - pelvis) < self.config.position_tolerance:
+            if vector_norm(self._start - pelvis) < self.config.position_tolerance:
                 self._returned = True
             else:
                 return ProbeTarget(self._start, self._start, None, None, None, "return")
@@ -146,7 +146,7 @@ class ProbePlanner:
             self._steps_in_phase += 1
             self._phase_steps += 1
         if self.phase == "approach":
-            near = np.linalg.norm(standoff - pelvis) < self.config.position_tolerance
+            near = vector_norm(standoff - pelvis) < self.config.position_tolerance
             if not near:
                 self._steps_in_phase = 0
             elif self._steps_in_phase >= self.config.dwell_steps:
