@@ -56,7 +56,8 @@ def quat_yaw(q: Coordinates) -> float:
 
     ψ = atan2(2(wz + xy), 1 − 2(y² + z²)), the ZYX yaw; exact for a level body.
     """
-    w, x, y, z = q
+    # An array's entries as Python floats: the same arithmetic, without numpy scalars' cost.
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
