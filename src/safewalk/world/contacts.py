@@ -21,6 +21,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from safewalk.geometry import vector_norm
 from safewalk.kernel_types import I1, I1_32_ANY, I2, I8
 
 __all__ = ["ContactEvent", "ContactLedger", "robot_box_pairs_nb"]
@@ -182,7 +183,7 @@ class ContactLedger:
         for contact, body, box in pairs:
             mujoco.mj_contactForce(self.model, data, contact, force)
             key = (body, box)
-            totals[key] = totals.get(key, 0.0) + float(np.linalg.norm(force[:3]))
+            totals[key] = totals.get(key, 0.0) + vector_norm(force[:3])
         for key, magnitude in totals.items():
             event = self._open.get(key)
             if event is None:
