@@ -73,7 +73,7 @@ def state_check_nb(qpos: np.ndarray, qvel: np.ndarray, warnings: np.ndarray,
     """The divergence and fall checks of a control tick in one pass.
 
     In order: a non-finite ``qpos`` or ``qvel``; a generalised velocity |q̇_i| beyond
-    ``max_speed`` (or NaN); a MuJoCo warning of ``bad_warnings`` counted; the pelvis height
+    ``max_speed``; a MuJoCo warning of ``bad_warnings`` counted; the pelvis height
     ``qpos[2]`` below ``fall_height`` [m]; a geom that ``watched`` flags touching ``floor``.
 
     Args:
