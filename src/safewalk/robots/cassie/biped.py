@@ -74,7 +74,11 @@ class CassieBiped:
         self.index = index
         self.rigid_map = RigidLegMap(model, index)
         self._rigid = mujoco.MjData(model)
+        self._rigid_views = (self._rigid.qpos, self._rigid.xpos, self._rigid.xmat,
+                             self._rigid.xquat)
         self._data: mujoco.MjData | None = None
+        # The arrays of ``_data`` that `update` reads, taken once per data object.
+        self._views: tuple[np.ndarray, ...] = ()
         nv = model.nv
         self.nv = nv
         self.robot_nv = index.robot_nv
@@ -157,33 +161,41 @@ class CassieBiped:
         kinematics of the spring-free copy (``robots.cassie.kernels``).
         """
         m, idx = self.model, self.index
-        self._data = data
+        if data is not self._data:
+            # MjData's arrays keep their buffers for the life of the data: one view each per
+            # data suffices (not efc_J, whose size follows the active constraints).
+            self._data = data
+            self._views = (data.qpos, data.qvel, data.qfrc_bias, data.sensordata,
+                           data.subtree_com, data.xpos, data.xmat, data.xanchor, data.xaxis,
+                           data.geom_xmat)
+        qpos, qvel, bias, sensordata, subtree_com, xpos, xmat, xanchor, xaxis, geom_xmat = (
+            self._views)
         self.time = float(data.time)
-        self.qvel = data.qvel
-        self.bias = data.qfrc_bias
-        self.pelvis_xy = data.qpos[0:2]
-        self.pelvis_quat = data.qpos[3:7]
-        self._touch = data.sensordata[self._touch_adr]
+        self.qvel = qvel
+        self.bias = bias
+        self.pelvis_xy = qpos[0:2]
+        self.pelvis_quat = qpos[3:7]
+        self._touch = sensordata[self._touch_adr]
         mujoco.mj_jacSubtreeCom(m, data, self.com_jac, idx.pelvis_body)
-        self.com[:] = data.subtree_com[idx.pelvis_body]
+        self.com[:] = subtree_com[idx.pelvis_body]
         mujoco.mj_jacBody(m, data, self.pelvis_jac_pos, self.pelvis_jac_rot, idx.pelvis_body)
         measured_state_nb(
-            data.xpos, data.xmat, data.xanchor, data.xaxis, data.geom_xmat, data.efc_J,
-            self.nv, self._foot_bodies, self._foot_joints, self._foot_geoms, FOOT_CENTRE_LOCAL,
-            self._achilles_src, self._achilles_dest, self._plantar_src, data.qpos, data.qvel,
-            self.com_jac, self.motor_qpos, self.foot_pos, self.pivot, self.foot_line,
-            self.holonomic_rows, self.com_velocity, self.motor_q)
+            xpos, xmat, xanchor, xaxis, geom_xmat, data.efc_J, self.nv, self._foot_bodies,
+            self._foot_joints, self._foot_geoms, FOOT_CENTRE_LOCAL, self._achilles_src,
+            self._achilles_dest, self._plantar_src, qpos, qvel, self.com_jac, self.motor_qpos,
+            self.foot_pos, self.pivot, self.foot_line, self.holonomic_rows, self.com_velocity,
+            self.motor_q)
         for k in range(2):
             mujoco.mj_jac(m, data, self.foot_jac_pos[k], self.foot_jac_rot[k],
                           self.foot_pos[k], self._foot_bodies[k])
         line_foot_rows_nb(self.foot_jac_pos, self.foot_jac_rot, self.foot_line,
                           self._stance_rows, self._roll_rows, self._orientation_axes)
         # The swing feet with each leg's springs at zero (tarsus from the rigid knee map).
-        rigid = self._rigid
-        rigid_qpos_nb(data.qpos, self._spring_qpos, self._knee_qpos, self._tarsus_qpos,
-                      self.rigid_map.knee, self.rigid_map.tarsus, rigid.qpos)
-        mujoco.mj_kinematics(m, rigid)
-        rigid_feet_nb(rigid.xpos, rigid.xmat, rigid.xquat, self._foot_bodies, FOOT_CENTRE_LOCAL,
+        rigid_qpos, rigid_xpos, rigid_xmat, rigid_xquat = self._rigid_views
+        rigid_qpos_nb(qpos, self._spring_qpos, self._knee_qpos, self._tarsus_qpos,
+                      self.rigid_map.knee, self.rigid_map.tarsus, rigid_qpos)
+        mujoco.mj_kinematics(m, self._rigid)
+        rigid_feet_nb(rigid_xpos, rigid_xmat, rigid_xquat, self._foot_bodies, FOOT_CENTRE_LOCAL,
                       self.swing_point, self.swing_quat)
 
     def touching(self, leg: int) -> bool:
