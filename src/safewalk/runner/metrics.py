@@ -236,9 +236,6 @@ class EpisodeAccount:
         self._box_radii = np.array(box_radii, dtype=float)
         self._box_heights = np.array(box_heights, dtype=float)
         self._h = np.zeros(len(scene.box_bodies))  # barrier of each box at this step [m²]
-        # The log's rows of what is absent (no planner tick, no observers) are copies of this:
-        # a slice's copy costs a third of np.full.
-        self._nan_rows = np.full(max(4, len(scene.box_bodies)), np.nan)
         self._goal = np.array(goal, dtype=float)
         # Squared distance beyond which the goal is surely not within the tolerance.
         self._near_goal_sq = (goal_tolerance * (1.0 + _GOAL_SLACK)) ** 2
@@ -387,11 +384,10 @@ class EpisodeAccount:
         n_box = len(scene.box_bodies)
         plan = record.command.safety
         if plan is None:
-            nan = self._nan_rows
-            log["planner"].append(nan[:4].copy())
-            log["h_planner"].append(nan[:n_box].copy())
+            log["planner"].append(np.full(4, np.nan))
+            log["h_planner"].append(np.full(n_box, np.nan))
             log["filter_status"].append(-1)
-            log["slack"].append(nan[:2].copy())
+            log["slack"].append(np.full(2, np.nan))
         else:
             log["planner"].append(np.concatenate((plan.position, plan.velocity)))
             log["h_planner"].append(plan.h.copy())
@@ -405,8 +401,8 @@ class EpisodeAccount:
         # The correction added to the current step and the step-equivalent estimate d̂ per
         # plane (sagittal, lateral) [m]; NaN without observers.
         if record.dob_estimate is None:
-            log["dob_correction"].append(self._nan_rows[:2].copy())
-            log["dob_estimate"].append(self._nan_rows[:2].copy())
+            log["dob_correction"].append(np.full(2, np.nan))
+            log["dob_estimate"].append(np.full(2, np.nan))
         else:
             correction = record.step.correction if record.step is not None else (0.0, 0.0)
             log["dob_correction"].append(np.array(correction))
